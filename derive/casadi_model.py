@@ -1,0 +1,68 @@
+"""The model on CasADi SX: functions, Jacobians by automatic differentiation, and C code."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import casadi as ca
+
+from derive import algebra as al
+from derive import newton_euler as ne
+from derive.functions import FUNCTIONS
+from derive.topology import Layout
+
+
+def casadi_functions(layout: Layout, dense_jacobians: bool = False) -> dict[str, ca.Function]:
+    """Build every model function and the rhs directional derivative as CasADi functions.
+
+    With ``dense_jacobians``, also ``rhs_D_x`` and ``rhs_D_u`` (for in-process use: their
+    size grows like nx times the right-hand side, too big to generate as C).
+
+    Function names carry the topology prefix (``two_quad_rhs``), which becomes the C symbol.
+    """
+    be = al.CasadiBackend()
+    x = ca.SX.sym("x", layout.nx)
+    u = ca.SX.sym("u", layout.nu)
+    p = ca.SX.sym("p", layout.np)
+    args = {"x": x, "u": u, "p": p}
+    split = {k: [v[i] for i in range(v.shape[0])] for k, v in args.items()}
+    out: dict[str, ca.Function] = {}
+    system = ne.build_system(be, layout, split["x"], split["u"], split["p"])
+    for fname, (arg_names, out_names, builder) in FUNCTIONS.items():
+        outputs = [ca.vertcat(*o) if o else ca.SX(0, 1) for o in builder(system)]
+        out[fname] = ca.Function(f"{layout.name}_{fname}", [args[a] for a in arg_names],
+                                 outputs, list(arg_names), list(out_names), {"cse": True})
+    xdot = out["rhs"](x, u, p)
+    # For C, one forward-mode directional derivative: the C API builds Jacobian columns from
+    # it.  It is about three right-hand sides long, where a dense AD Jacobian is nx of them and
+    # takes gcc minutes to compile for a star of five.
+    dx, du = ca.SX.sym("dx", layout.nx), ca.SX.sym("du", layout.nu)
+    jvp = ca.jtimes(xdot, ca.vertcat(x, u), ca.vertcat(dx, du))
+    out["rhs_jvp"] = ca.Function(f"{layout.name}_rhs_jvp", [x, u, p, dx, du], [jvp],
+                                 ["x", "u", "p", "dx", "du"], ["dxdot"], {"cse": True})
+    for wrt in ("x", "u") if dense_jacobians else ():
+        jac = ca.densify(ca.jacobian(xdot, args[wrt]))
+        out[f"rhs_D_{wrt}"] = ca.Function(f"{layout.name}_rhs_D_{wrt}", [x, u, p], [jac],
+                                          ["x", "u", "p"], [f"xdot_D_{wrt}"], {"cse": True})
+    return out
+
+
+C_FUNCTIONS = ("rhs", "mass_matrix", "kinematics", "energy", "joint_forces", "rhs_jvp")
+
+
+def generate_c(layout: Layout, functions: dict[str, ca.Function], folder: Path) -> str:
+    """Write the CasADi C source and header into ``folder``; return the base file name.
+
+    The file name is fixed per topology because CasADi builds internal symbol names from it.
+    """
+    base = f"{layout.name}_casadi"
+    gen = ca.CodeGenerator(f"{base}.c", {"with_header": True})
+    for name in C_FUNCTIONS:
+        gen.add(functions[name])
+    gen.generate(str(folder) + "/")
+    return base
+
+
+def op_count(f: ca.Function) -> int:
+    """Number of elementary operations in a function's algorithm (after CSE)."""
+    return int(f.n_instructions() - f.nnz_in() - f.nnz_out())

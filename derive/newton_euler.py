@@ -1,0 +1,384 @@
+"""Newton-Euler equations of a tree of rigid bodies joined by spherical joints.
+
+Stoneking's method (paper eq. 1-11) writes Newton's and Euler's equations per body with the
+joint reaction forces as unknowns, adds the joint acceleration constraints, and eliminates the
+forces.  Two eliminations of the same equations live here:
+
+* :func:`tree_dynamics`, used by the generated code: the elimination done along the tree.  Each
+  branch is condensed onto the joint it hangs from (leaves first), as a linear relation between
+  the joint's acceleration and its reaction force; the root's 6x6 system is solved last and the
+  accelerations are propagated back out.  Cost grows linearly with the number of bodies, and
+  every small solve is done in the body's own frame, where a cable's 1e-7 kg m^2 spin inertia
+  stays on its own axis instead of mixing with 1e-2 terms (see FACTS.md).
+* :func:`kkt_blocks`, the paper's dense block form (eq. 5): A, R, M, U, tau, nu, G for any
+  tree.  The tests solve it numerically to check :func:`tree_dynamics` against an independent
+  formulation; the equations document prints it.
+
+Conventions: world frame north-east-down (gravity +z), body frames forward-right-down,
+quaternions (w, x, y, z) body to world, angular velocities in each body's own frame.  The joint
+force f of an edge acts on the child (+f) and on the parent (-f), world frame.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+from derive import algebra as al
+from derive.topology import INERTIA_SLOTS, Layout
+
+
+@dataclass
+class BodyTerms:
+    """Symbols and derived quantities of one body (all lists of backend scalars)."""
+
+    name: str
+    kind: str
+    q: list[Any]
+    w: list[Any]
+    mass: Any
+    inertia: list[list[Any]]
+    points: dict[str, list[Any]]
+    drag: list[Any] | None
+    C: list[list[Any]] | None = None  # body to world
+    position: list[Any] | None = None
+    velocity: list[Any] | None = None
+    force: list[Any] | None = None  # applied, world frame, at the centre of mass
+    torque: list[Any] | None = None  # applied, body frame
+
+
+@dataclass
+class System:
+    """Everything the equations need, built from the slot symbols of one backend."""
+
+    layout: Layout
+    be: Any
+    x: list[Any]
+    u: list[Any]
+    p: list[Any]
+    g: Any
+    bodies: dict[str, BodyTerms]
+    root_position: list[Any]
+    root_velocity: list[Any]
+
+
+def build_system(be: Any, layout: Layout, x: list[Any] | None = None, u: list[Any] | None = None,
+                 p: list[Any] | None = None) -> System:
+    """Unpack state, input and parameter slots into per-body terms, then do the kinematics.
+
+    Parameters
+    ----------
+    be : backend
+        :class:`derive.algebra.SympyBackend`, :class:`~derive.algebra.CasadiBackend` or
+        :class:`~derive.algebra.FloatBackend`.
+    layout : Layout
+        Slot layout of the topology.
+    x, u, p : list, optional
+        Slot values; symbols of the backend are made for those not given.
+    """
+    x = list(be.symbols(layout.state_names)) if x is None else list(x)
+    u = list(be.symbols(layout.input_names)) if u is None else list(u)
+    p = list(be.symbols(layout.param_names)) if p is None else list(p)
+    xs = dict(zip(layout.state_names, x, strict=True))
+    us = dict(zip(layout.input_names, u, strict=True))
+    ps = dict(zip(layout.param_names, p, strict=True))
+    bodies = {}
+    for name in layout.bodies:
+        kind = layout.kinds[name]
+        inertia = [[0] * 3 for _ in range(3)]
+        for (i, j), label in zip(INERTIA_SLOTS, ("Ixx", "Iyy", "Izz", "Ixy", "Ixz", "Iyz"),
+                                 strict=True):
+            inertia[i][j] = inertia[j][i] = ps[f"{name}.{label}"]
+        if kind == "cable":
+            half = ps[f"{name}.length"] / 2
+            points = {"top": [0, 0, -half], "bottom": [0, 0, half]}
+        else:
+            points = {pt: [ps[f"{name}.{pt}.{c}"] for c in "xyz"] for pt in layout.attach[name]}
+        drag = [ps[f"{name}.k{c}"] for c in "xyz"] if kind == "quadrotor" else None
+        bodies[name] = BodyTerms(
+            name, kind, [xs[f"{name}.q{c}"] for c in "wxyz"], [xs[f"{name}.w{c}"] for c in "xyz"],
+            ps[f"{name}.mass"], inertia, points, drag)
+    system = System(layout, be, x, u, p, ps["g"], bodies,
+                    [xs[f"{layout.root}.{c}"] for c in "xyz"],
+                    [xs[f"{layout.root}.v{c}"] for c in "xyz"])
+    _kinematics(system)
+    _applied_loads(system, us)
+    return system
+
+
+def _kinematics(s: System) -> None:
+    """Rotation, centre-of-mass position and world velocity of every body, root outwards."""
+    be = s.be
+    for name in s.layout.tree_order():
+        b = s.bodies[name]
+        s2 = be.let(f"s_{name}", 2 / al.quat_norm2(b.q))
+        b.C = be.let_mat(f"C_{name}_", al.quat_to_dcm(b.q, s2))
+        edge = s.layout.parent_edge(name)
+        if edge is None:
+            b.position, b.velocity = s.root_position, s.root_velocity
+            continue
+        parent = s.bodies[edge.parent]
+        rp, rc = parent.points[edge.parent_point], b.points[edge.child_point]
+        # The joint point, reached from the parent and from the child, is the same point.
+        b.position = be.let_vec(f"p_{name}_", al.sub(
+            al.add(parent.position, al.matvec(parent.C, rp)), al.matvec(b.C, rc)))
+        b.velocity = be.let_vec(f"v_{name}_", al.sub(
+            al.add(parent.velocity, al.matvec(parent.C, al.cross(parent.w, rp))),
+            al.matvec(b.C, al.cross(b.w, rc))))
+
+
+def _applied_loads(s: System, us: dict[str, Any]) -> None:
+    """Gravity, external forces, and for quadrotors thrust, torques and linear drag (eq. 13)."""
+    for name, b in s.bodies.items():
+        force = [us[f"{name}.f{c}"] for c in "xyz"]
+        force[2] = force[2] + b.mass * s.g
+        torque: list[Any] = [0, 0, 0]
+        if b.kind == "quadrotor":
+            thrust = us[f"{name}.thrust"]
+            # Thrust acts along body -z; drag opposes the world velocity, K_t diagonal.
+            force = [force[i] - b.C[i][2] * thrust - b.drag[i] * b.velocity[i] for i in range(3)]
+            torque = [us[f"{name}.t{c}"] for c in "xyz"]
+        b.force = s.be.let_vec(f"F_{name}_", force)
+        b.torque = torque
+
+
+# --- the elimination along the tree -------------------------------------------------------
+
+@dataclass
+class _Branch:
+    """A branch condensed onto the joint it hangs from, in the world frame.
+
+    The force its parent applies, f = K a_joint + k, and the body's angular acceleration,
+    w_dot = P C^T a_joint + p_vec, in terms of the joint's world acceleration a_joint.
+    """
+
+    K: list[list[Any]]
+    k: list[Any]
+    P: list[list[Any]]
+    p_vec: list[Any]
+
+
+def _wxw(w: list[Any], r: list[Any]) -> list[Any]:
+    """Centripetal term w x (w x r) (the paper's w^xx r)."""
+    return al.cross(w, al.cross(w, r))
+
+
+def tree_dynamics(s: System) -> tuple[list[Any], dict[int, list[Any]]]:
+    """State derivative by elimination along the tree, and the joint reaction forces.
+
+    Returns
+    -------
+    xdot : list
+        Derivative of the state, in slot order.
+    joint_forces : dict
+        Joint index (file order) to the world-frame force on the child body.
+    """
+    be, layout = s.be, s.layout
+    branches: dict[str, _Branch] = {}
+    # Leaves first: each body's children are condensed before the body itself.
+    for name in reversed(layout.tree_order()):
+        b = s.bodies[name]
+        edge = layout.parent_edge(name)
+        rho = b.points[edge.child_point] if edge else [0, 0, 0]
+        Ct = al.transpose(b.C)
+        # Body-frame totals: Newton f_parent = Ks s + Kw wdot + f0, Euler H wdot = -Kw^T s + h.
+        Ks = al.mscale(b.mass, al.eye(3))
+        Kw = al.mscale(b.mass, al.skew(rho))
+        f0 = al.sub(al.scale(-b.mass, _wxw(b.w, rho)), al.matvec(Ct, b.force))
+        H = al.msub(b.inertia, al.mscale(b.mass, al.matmul(al.skew(rho), al.skew(rho))))
+        h = al.sub(b.torque, al.cross(b.w, al.matvec(b.inertia, b.w)))
+        h = al.add(h, al.cross(rho, f0))
+        for child in layout.child_edges(name):
+            c = branches[child.child]
+            rc = b.points[child.parent_point]
+            d = al.sub(rc, rho)  # from this body's parent joint to the child's joint
+            Kc = be.let_mat(f"Kb_{child.child}_", al.matmul(Ct, al.matmul(c.K, b.C)))
+            # Child joint acceleration (body frame) = s - d x wdot + w x (w x d).
+            ec = al.add(al.matvec(Kc, _wxw(b.w, d)), al.matvec(Ct, c.k))
+            Kcd = al.matmul(Kc, al.skew(d))
+            Ks = al.madd(Ks, Kc)
+            Kw = al.msub(Kw, Kcd)
+            f0 = al.add(f0, ec)
+            H = al.msub(H, al.matmul(al.skew(d), Kcd))
+            # Euler gains rho x ec through f_parent and loses rc x ec: net -d x ec.
+            h = al.sub(h, al.cross(d, ec))
+        Ks, Kw = be.let_mat(f"Ks_{name}_", Ks), be.let_mat(f"Kw_{name}_", Kw)
+        f0, H, h = be.let_vec(f"f0_{name}_", f0), be.let_mat(f"H_{name}_", H), be.let_vec(
+            f"h_{name}_", h)
+        if edge is None:
+            root = _solve_root(be, name, Ks, Kw, f0, H, h)
+            break
+        # H wdot = -Kw^T s + h  =>  wdot = P s + p_vec;  f = (Ks + Kw P) s + (Kw p_vec + f0).
+        # The columns of -Kw^T are the rows of -Kw.
+        cols = al.ldl_solve(be, f"H_{name}", H, [al.scale(-1, row) for row in Kw] + [h])
+        P = al.transpose(cols[:3])
+        p_vec = cols[3]
+        K_body = al.madd(Ks, al.matmul(Kw, P))
+        k_body = al.add(al.matvec(Kw, p_vec), f0)
+        K_world = be.let_mat(f"K_{name}_", al.matmul(b.C, al.matmul(K_body, Ct)))
+        k_world = be.let_vec(f"k_{name}_", al.matvec(b.C, k_body))
+        branches[name] = _Branch(K_world, k_world, P, p_vec)
+
+    # Root outwards: accelerations of every body, and the joint forces.
+    s_root, wdot_root = root
+    acc = {layout.root: be.let_vec("a_root_", al.matvec(s.bodies[layout.root].C, s_root))}
+    wdot = {layout.root: wdot_root}
+    forces: dict[int, list[Any]] = {}
+    for edge in layout.edges:
+        parent, child = s.bodies[edge.parent], s.bodies[edge.child]
+        rp, rc = parent.points[edge.parent_point], child.points[edge.child_point]
+        a_joint = al.add(acc[edge.parent], al.matvec(parent.C, al.add(
+            al.cross(wdot[edge.parent], rp), _wxw(parent.w, rp))))
+        a_joint = be.let_vec(f"aj_{edge.child}_", a_joint)
+        br = branches[edge.child]
+        sc = al.matvec(al.transpose(child.C), a_joint)
+        wdot[edge.child] = be.let_vec(f"wdot_{edge.child}_", al.add(al.matvec(br.P, sc), br.p_vec))
+        acc[edge.child] = be.let_vec(f"a_{edge.child}_", al.sub(a_joint, al.matvec(child.C, al.add(
+            al.cross(wdot[edge.child], rc), _wxw(child.w, rc)))))
+        forces[edge.joint] = al.add(al.matvec(br.K, a_joint), br.k)
+
+    xdot = list(s.root_velocity)
+    for name in layout.bodies:
+        b = s.bodies[name]
+        xdot += al.quat_rate(b.q, b.w)
+    xdot += acc[layout.root]
+    for name in layout.bodies:
+        xdot += wdot[name]
+    return xdot, forces
+
+
+def _solve_root(be: Any, name: str, Ks: Any, Kw: Any, f0: Any, H: Any, h: Any):
+    """Root: no parent force, so [[Ks, Kw], [Kw^T, H]] [s; wdot] = [-f0; h] (symmetric PD)."""
+    KwT = al.transpose(Kw)
+    big = [Ks[i] + Kw[i] for i in range(3)] + [KwT[i] + H[i] for i in range(3)]
+    rhs = [-f for f in f0] + list(h)
+    (sol,) = al.ldl_solve(be, f"root_{name}", big, [rhs])
+    return sol[:3], sol[3:]  # s is the root's acceleration in its own frame
+
+
+# --- quantities for checks and outputs ------------------------------------------------------
+
+def velocity_jacobians(s: System) -> dict[str, list[list[Any]]]:
+    """D v_b / d nu for every body, nu = (root velocity, all body rates in file order)."""
+    layout = s.layout
+    nv = layout.nv
+    col = {name: 3 + 3 * i for i, name in enumerate(layout.bodies)}
+    jac: dict[str, list[list[Any]]] = {}
+    root = [[0] * nv for _ in range(3)]
+    for i in range(3):
+        root[i][i] = 1
+    jac[layout.root] = root
+    for edge in layout.edges:
+        parent, child = s.bodies[edge.parent], s.bodies[edge.child]
+        rp, rc = parent.points[edge.parent_point], child.points[edge.child_point]
+        rows = [list(r) for r in jac[edge.parent]]
+        # v_c = v_p - C_p rp^x w_p + C_c rc^x w_c
+        a = al.matmul(parent.C, al.skew(rp))
+        b = al.matmul(child.C, al.skew(rc))
+        for i in range(3):
+            for j in range(3):
+                rows[i][col[edge.parent] + j] = rows[i][col[edge.parent] + j] - a[i][j]
+                rows[i][col[edge.child] + j] = rows[i][col[edge.child] + j] + b[i][j]
+        jac[edge.child] = rows
+    return jac
+
+
+def mass_matrix(s: System) -> list[list[Any]]:
+    """Reduced mass matrix sum_b m_b J_b^T J_b + H_b^T I_b H_b in nu = (v_root, w_1, ..., w_nb).
+
+    This is A + beta R^T of eq. 11 written in the tree's own coordinates.
+    """
+    layout = s.layout
+    nv = layout.nv
+    jac = velocity_jacobians(s)
+    m = [[0] * nv for _ in range(nv)]
+    for k, name in enumerate(layout.bodies):
+        b = s.bodies[name]
+        J = jac[name]
+        for i in range(nv):
+            for j in range(i, nv):
+                term = J[0][i] * J[0][j] + J[1][i] * J[1][j] + J[2][i] * J[2][j]
+                if not _is_zero(term):
+                    m[i][j] = m[i][j] + b.mass * term
+        o = 3 + 3 * k
+        for i in range(3):
+            for j in range(3):
+                if j >= i:
+                    m[o + i][o + j] = m[o + i][o + j] + b.inertia[i][j]
+    for i in range(nv):
+        for j in range(i):
+            m[i][j] = m[j][i]
+    return m
+
+
+def _is_zero(e: Any) -> bool:
+    try:
+        return bool(e == 0)
+    except Exception:  # noqa: BLE001 - CasADi raises for symbolic comparisons
+        return False
+
+
+def energy(s: System) -> tuple[Any, Any]:
+    """Kinetic and potential energy (NED: potential -sum m g z), for conservation checks."""
+    kinetic, potential = 0, 0
+    for b in s.bodies.values():
+        kinetic = kinetic + b.mass * al.dot(b.velocity, b.velocity) / 2
+        kinetic = kinetic + al.dot(b.w, al.matvec(b.inertia, b.w)) / 2
+        potential = potential - b.mass * s.g * b.position[2]
+    return kinetic, potential
+
+
+def kkt_blocks(s: System) -> dict[str, list[list[Any]]]:
+    """The paper's eq. 5 blocks for any tree, as nested lists of scalars.
+
+    Unknowns: x = (w_dot of every body in file order, root translational acceleration),
+    y = (translational acceleration of every other body, file order), f = (joint forces, in
+    tree edge order, each acting on the child).  Rows of A x + R f = tau are the Euler equations
+    (body frame) and the root's Newton equation; M y + U f = nu the other Newton equations;
+    R^T x + U^T y = G the joint acceleration constraints.
+    """
+    layout = s.layout
+    nb, ne = len(layout.bodies), len(layout.edges)
+    others = [b for b in layout.bodies if b != layout.root]
+    nx, ny, nf = 3 * nb + 3, 3 * len(others), 3 * ne
+    A = [[0] * nx for _ in range(nx)]
+    R = [[0] * nf for _ in range(nx)]
+    M = [[0] * ny for _ in range(ny)]
+    U = [[0] * nf for _ in range(ny)]
+    tau, nu, G = [0] * nx, [0] * ny, [0] * nf
+    rot = {n: 3 * i for i, n in enumerate(layout.bodies)}
+    trans = {n: 3 * i for i, n in enumerate(others)}
+    for name, b in s.bodies.items():
+        o = rot[name]
+        rhs = al.sub(b.torque, al.cross(b.w, al.matvec(b.inertia, b.w)))
+        for i in range(3):
+            tau[o + i] = rhs[i]
+            for j in range(3):
+                A[o + i][o + j] = b.inertia[i][j]
+        if name == layout.root:
+            for i in range(3):
+                A[3 * nb + i][3 * nb + i] = b.mass
+                tau[3 * nb + i] = b.force[i]
+        else:
+            for i in range(3):
+                M[trans[name] + i][trans[name] + i] = b.mass
+                nu[trans[name] + i] = b.force[i]
+    for k, edge in enumerate(layout.edges):
+        for body, point, sign in ((edge.child, edge.child_point, 1),
+                                  (edge.parent, edge.parent_point, -1)):
+            b = s.bodies[body]
+            # Euler: J w_dot - sign r^x C^T f = ...;  Newton: m a - sign f = ...
+            block = al.mscale(-sign, al.matmul(al.skew(b.points[point]), al.transpose(b.C)))
+            for i in range(3):
+                for j in range(3):
+                    R[rot[body] + i][3 * k + j] = block[i][j]
+                if body == layout.root:
+                    R[3 * nb + i][3 * k + i] = -sign
+                else:
+                    U[trans[body] + i][3 * k + i] = -sign
+        child, parent = s.bodies[edge.child], s.bodies[edge.parent]
+        g_vec = al.sub(al.matvec(child.C, _wxw(child.w, child.points[edge.child_point])),
+                       al.matvec(parent.C, _wxw(parent.w, parent.points[edge.parent_point])))
+        for i in range(3):
+            G[3 * k + i] = g_vec[i]
+    return {"A": A, "R": R, "M": M, "U": U, "tau": [tau], "nu": [nu], "G": [G]}

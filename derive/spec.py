@@ -1,0 +1,440 @@
+"""Formation specs: loading, validation and the canonical form that generated code comes from.
+
+A formation is a tree of rigid bodies (quadrotors, cables, one load) joined by spherical joints
+between named attach points.  It is read from a TOML file (or built in, ``star:N``), checked
+entry by entry, completed with the paper's Table 1 defaults and frozen.  Its canonical JSON and
+hash are written beside the generated code, so every generated file can say what it came from.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import re
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from derive.errors import UserError
+
+KINDS = ("quadrotor", "cable", "load")
+
+# Table 1 of the paper, plus the values NOTES.md supplies (arm length d, attach points).
+DEFAULTS: dict[str, dict[str, Any]] = {
+    "quadrotor": {
+        "mass": 0.65,
+        "inertia": [7.5e-3, 7.5e-3, 1.3e-2],
+        "drag": [0.1, 0.1, 0.1],
+        # 5 cm below the centre of mass: the paper's lever arm r_i (value not given).
+        "attach": {"hook": [0.0, 0.0, 0.05]},
+        "arm": 0.23,
+        "torque_ratio": 0.016,
+        "thrust_coefficient": 3.43e-7,
+    },
+    "cable": {"mass": 0.01, "length": 1.0, "inertia": [8.3e-4, 8.3e-4, 1.0e-7]},
+    "load": {"mass": 0.2, "inertia": [2.0e-2, 2.0e-2, 2.0e-2], "radius": 0.5},
+}
+ALLOWED = {
+    "quadrotor": {"name", "kind", "mass", "inertia", "drag", "attach", "arm", "torque_ratio",
+                  "thrust_coefficient"},
+    "cable": {"name", "kind", "mass", "length", "inertia"},
+    "load": {"name", "kind", "mass", "inertia", "attach", "radius"},
+}
+TOP_KEYS = {"name", "description", "g", "body", "joint"}
+NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+STAR_MAX = 8
+
+
+@dataclass(frozen=True)
+class Body:
+    """One rigid body of a formation, completed with defaults.
+
+    Attributes
+    ----------
+    name, kind : str
+        Unique identifier and one of ``quadrotor``, ``cable``, ``load``.
+    mass : float
+        Mass in kg.
+    inertia : tuple of tuple of float
+        Inertia about the centre of mass in the body frame, 3x3 symmetric, kg m^2.
+    attach : tuple of (str, (x, y, z))
+        Named attach points in the body frame, metres from the centre of mass.  A cable's are
+        ``top`` (0, 0, -L/2) and ``bottom`` (0, 0, L/2): its z axis runs down the cable.
+    extra : tuple of (str, value)
+        Kind-specific values: ``length`` (cable), ``drag``, ``arm``, ``torque_ratio``,
+        ``thrust_coefficient`` (quadrotor), ``radius`` (load).
+    """
+
+    name: str
+    kind: str
+    mass: float
+    inertia: tuple[tuple[float, float, float], ...]
+    attach: tuple[tuple[str, tuple[float, float, float]], ...]
+    extra: tuple[tuple[str, Any], ...]
+
+    def attach_point(self, point: str) -> tuple[float, float, float]:
+        """Return the body-frame position of the attach point ``point``."""
+        return dict(self.attach)[point]
+
+    def get(self, key: str) -> Any:
+        """Return a kind-specific value (``length``, ``drag``, ``arm``, ...)."""
+        return dict(self.extra)[key]
+
+
+@dataclass(frozen=True)
+class Joint:
+    """A spherical joint between ``a_body.a_point`` and ``b_body.b_point`` (attach points)."""
+
+    a_body: str
+    a_point: str
+    b_body: str
+    b_point: str
+
+
+@dataclass(frozen=True)
+class Formation:
+    """A validated, frozen formation spec.
+
+    Attributes
+    ----------
+    name : str
+        Topology name, also the prefix of generated symbols (``two_quad_rhs``).
+    source : str
+        Where it came from (file path or built-in name), for error messages.
+    description : str
+        One line for humans.
+    g : float
+        Default gravitational acceleration, m/s^2.
+    bodies, joints : tuple
+        Bodies in file order and joints in file order.
+    """
+
+    name: str
+    source: str
+    description: str
+    g: float
+    bodies: tuple[Body, ...]
+    joints: tuple[Joint, ...]
+
+    def body(self, name: str) -> Body:
+        """Return the body called ``name``."""
+        for body in self.bodies:
+            if body.name == name:
+                return body
+        raise KeyError(name)
+
+    @property
+    def quadrotors(self) -> tuple[str, ...]:
+        """Names of the quadrotors, in file order."""
+        return tuple(b.name for b in self.bodies if b.kind == "quadrotor")
+
+    def canonical(self) -> dict[str, Any]:
+        """Return the canonical, JSON-ready form (all defaults filled in, no source path)."""
+        return {
+            "name": self.name,
+            "description": self.description,
+            "g": self.g,
+            "body": [
+                {"name": b.name, "kind": b.kind, "mass": b.mass,
+                 "inertia": [list(row) for row in b.inertia],
+                 **({} if b.kind == "cable" else {"attach": {k: list(v) for k, v in b.attach}}),
+                 **{k: (list(v) if isinstance(v, tuple) else v) for k, v in b.extra}}
+                for b in self.bodies
+            ],
+            "joint": [{"between": [f"{j.a_body}.{j.a_point}", f"{j.b_body}.{j.b_point}"]}
+                      for j in self.joints],
+        }
+
+    def canonical_json(self) -> str:
+        """Canonical JSON text: sorted keys, fixed separators, so its hash is stable."""
+        return json.dumps(self.canonical(), sort_keys=True, indent=1)
+
+    def spec_hash(self) -> str:
+        """SHA-256 of :meth:`canonical_json`, first 16 hex digits."""
+        return hashlib.sha256(self.canonical_json().encode()).hexdigest()[:16]
+
+    def topology_key(self) -> dict[str, Any]:
+        """The part of the spec that shapes the generated code (names, kinds, joints).
+
+        Numeric values are symbolic parameters of the generated model, so changing a mass does
+        not need a regeneration; changing this does.
+        """
+        return {
+            "body": [{"name": b.name, "kind": b.kind, "attach": [k for k, _ in b.attach]}
+                     for b in self.bodies],
+            "joint": self.canonical()["joint"],
+        }
+
+
+# ---------------------------------------------------------------------------------------------
+# Loading
+
+
+def shipped_names() -> list[str]:
+    """Names of the formation files shipped with the package, sorted."""
+    folder = resources.files("derive.formations")
+    return sorted(p.name[:-5] for p in folder.iterdir() if p.name.endswith(".toml"))
+
+
+def load_formation(name_or_path: str | Path) -> Formation:
+    """Load a formation by shipped name (``two_quad``), built-in star (``star:5``) or file path.
+
+    Raises
+    ------
+    UserError
+        Naming the file, the entry and the problem when the spec is invalid.
+    """
+    text = str(name_or_path)
+    if text.startswith("star:"):
+        count = text[5:]
+        if not count.isdigit() or not 1 <= int(count) <= STAR_MAX:
+            raise UserError(f"a star has 1 to {STAR_MAX} quadrotors, got {count!r}", text)
+        return validate(star_spec(int(count)), text)
+    path = Path(text)
+    if not path.suffix and not path.exists():
+        if text not in shipped_names():
+            raise UserError(
+                f"no such formation; shipped ones are {', '.join(shipped_names())} "
+                f"and star:1 to star:{STAR_MAX}, or give a path to a .toml file", text)
+        path = Path(str(resources.files("derive.formations").joinpath(f"{text}.toml")))
+        source = text
+    else:
+        source = str(path)
+    if not path.is_file():
+        raise UserError("file not found", source)
+    try:
+        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise UserError(f"not valid TOML: {exc}", source) from None
+    return validate(raw, source)
+
+
+def star_spec(count: int) -> dict[str, Any]:
+    """Raw spec of a star of ``count`` quadrotors, each on its own cable to one load.
+
+    The attach points are spread evenly on the load's equator starting straight ahead (+x);
+    a single quadrotor (``star:1``) hangs its load from the top of the load instead.
+    """
+    radius = DEFAULTS["load"]["radius"]
+    if count == 1:
+        points = {"a1": [0.0, 0.0, -radius]}
+    else:
+        points = {}
+        for k in range(count):
+            angle = 2.0 * math.pi * k / count
+            # Round so that sin(pi) prints as 0, not 6e-17: the spec hash stays readable.
+            points[f"a{k + 1}"] = [round(radius * math.cos(angle), 12) + 0.0,
+                                   round(radius * math.sin(angle), 12) + 0.0, 0.0]
+    bodies: list[dict[str, Any]] = [{"name": "load", "kind": "load", "attach": points}]
+    joints = []
+    for k in range(1, count + 1):
+        bodies += [{"name": f"quad{k}", "kind": "quadrotor"},
+                   {"name": f"cable{k}", "kind": "cable"}]
+        joints += [{"between": [f"quad{k}.hook", f"cable{k}.top"]},
+                   {"between": [f"cable{k}.bottom", f"load.a{k}"]}]
+    return {"name": f"star{count}",
+            "description": f"Star of {count} quadrotor(s) carrying a slung load",
+            "body": bodies, "joint": joints}
+
+
+# ---------------------------------------------------------------------------------------------
+# Validation
+
+
+def _number(value: Any, source: str, entry: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise UserError(f"expected a number, got {type(value).__name__} {value!r}", source, entry)
+    if not math.isfinite(value):
+        raise UserError(f"expected a finite number, got {value!r}", source, entry)
+    return float(value)
+
+
+def _vector(value: Any, source: str, entry: str) -> tuple[float, float, float]:
+    if not isinstance(value, list) or len(value) != 3:
+        raise UserError(f"expected a list of 3 numbers, got {value!r}", source, entry)
+    x, y, z = (_number(v, source, f"{entry}[{i}]") for i, v in enumerate(value))
+    return (x, y, z)
+
+
+def _inertia(value: Any, source: str, entry: str) -> tuple[tuple[float, float, float], ...]:
+    if isinstance(value, list) and len(value) == 3 and all(isinstance(r, list) for r in value):
+        rows = [_vector(r, source, f"{entry}[{i}]") for i, r in enumerate(value)]
+    else:
+        diag = _vector(value, source, entry)
+        rows = [tuple(diag[i] if i == j else 0.0 for j in range(3)) for i in range(3)]
+    matrix = np.array(rows)
+    if not np.allclose(matrix, matrix.T, rtol=0, atol=1e-15 * np.abs(matrix).max()):
+        raise UserError("inertia matrix is not symmetric", source, entry)
+    moments = np.linalg.eigvalsh(matrix)
+    if moments[0] <= 0:
+        raise UserError(f"inertia is not positive definite (principal moments {moments})",
+                        source, entry)
+    # A rigid body's principal moments obey I1 + I2 >= I3 for every ordering; allow rounding.
+    if moments[0] + moments[1] < moments[2] * (1 - 1e-9):
+        raise UserError(
+            f"principal moments {moments} break the triangle inequality I1 + I2 >= I3: "
+            "no rigid body has this inertia", source, entry)
+    return tuple((float(r[0]), float(r[1]), float(r[2])) for r in matrix)
+
+
+def _name(value: Any, source: str, entry: str) -> str:
+    if not isinstance(value, str) or not NAME_RE.match(value):
+        raise UserError(f"a name is a letter then letters, digits or _, got {value!r}",
+                        source, entry)
+    return value
+
+
+def _body(raw: Any, index: int, source: str) -> Body:
+    entry = f"body[{index}]"
+    if not isinstance(raw, dict):
+        raise UserError("expected a table with name, kind, ...", source, entry)
+    if "name" not in raw:
+        raise UserError("missing key 'name'", source, entry)
+    name = _name(raw["name"], source, f"{entry}.name")
+    entry = f"body[{index}] ({name})"
+    kind = raw.get("kind")
+    if kind not in KINDS:
+        raise UserError(f"'kind' must be one of {', '.join(KINDS)}, got {kind!r}", source, entry)
+    unknown = sorted(set(raw) - ALLOWED[kind])
+    if unknown:
+        raise UserError(f"unknown key(s) {', '.join(unknown)} for a {kind}; allowed: "
+                        f"{', '.join(sorted(ALLOWED[kind]))}", source, entry)
+    values = {**DEFAULTS[kind], **raw}
+    mass = _number(values["mass"], source, f"{entry}.mass")
+    if mass <= 0:
+        raise UserError(f"mass must be positive, got {mass}", source, f"{entry}.mass")
+    inertia = _inertia(values["inertia"], source, f"{entry}.inertia")
+    extra: dict[str, Any] = {}
+    if kind == "cable":
+        length = _number(values["length"], source, f"{entry}.length")
+        if length <= 0:
+            raise UserError(f"cable length must be positive, got {length}", source,
+                            f"{entry}.length")
+        extra["length"] = length
+        attach = {"top": (0.0, 0.0, -length / 2), "bottom": (0.0, 0.0, length / 2)}
+    else:
+        points = values.get("attach")
+        if points is None:
+            raise UserError("missing key 'attach' (named attach points)", source, entry)
+        if not isinstance(points, dict) or not points:
+            raise UserError("'attach' must be a table of name = [x, y, z]", source,
+                            f"{entry}.attach")
+        attach = {_name(k, source, f"{entry}.attach"): _vector(v, source, f"{entry}.attach.{k}")
+                  for k, v in points.items()}
+    if kind == "quadrotor":
+        drag = _vector(values["drag"], source, f"{entry}.drag")
+        if min(drag) < 0:
+            raise UserError(f"drag coefficients must be >= 0, got {drag}", source,
+                            f"{entry}.drag")
+        extra["drag"] = drag
+        for key in ("arm", "torque_ratio", "thrust_coefficient"):
+            extra[key] = _number(values[key], source, f"{entry}.{key}")
+            if extra[key] <= 0:
+                raise UserError(f"{key} must be positive, got {extra[key]}", source,
+                                f"{entry}.{key}")
+    if kind == "load":
+        extra["radius"] = _number(values["radius"], source, f"{entry}.radius")
+    return Body(name, kind, mass, inertia, tuple(sorted(attach.items())),
+                tuple(sorted(extra.items())))
+
+
+def _endpoint(value: Any, bodies: Mapping[str, Body], source: str, entry: str) -> tuple[str, str]:
+    if not isinstance(value, str) or value.count(".") != 1:
+        raise UserError(f"expected 'body.point', got {value!r}", source, entry)
+    body, point = value.split(".")
+    if body not in bodies:
+        raise UserError(f"unknown body {body!r}; bodies are {', '.join(bodies)}", source, entry)
+    names = [k for k, _ in bodies[body].attach]
+    if point not in names:
+        raise UserError(f"{body} has no attach point {point!r}; it has {', '.join(names)}",
+                        source, entry)
+    return body, point
+
+
+def validate(raw: Mapping[str, Any], source: str) -> Formation:
+    """Check a raw spec (parsed TOML) and return the frozen :class:`Formation`.
+
+    Raises
+    ------
+    UserError
+        At the first problem, naming ``source``, the entry and what is wrong.
+    """
+    unknown = sorted(set(raw) - TOP_KEYS)
+    if unknown:
+        raise UserError(f"unknown top-level key(s) {', '.join(unknown)}; allowed: "
+                        f"{', '.join(sorted(TOP_KEYS))}", source)
+    for key in ("name", "body", "joint"):
+        if key not in raw:
+            raise UserError(f"missing key {key!r}", source)
+    name = _name(raw["name"], source, "name")
+    description = raw.get("description", "")
+    if not isinstance(description, str):
+        raise UserError("expected a string", source, "description")
+    g = _number(raw.get("g", 9.81), source, "g")
+    if not isinstance(raw["body"], list) or not raw["body"]:
+        raise UserError("expected a list of [[body]] tables", source, "body")
+    if not isinstance(raw["joint"], list):
+        raise UserError("expected a list of [[joint]] tables", source, "joint")
+
+    bodies: dict[str, Body] = {}
+    for index, item in enumerate(raw["body"]):
+        body = _body(item, index, source)
+        if body.name in bodies:
+            raise UserError(f"duplicate body name {body.name!r}", source, f"body[{index}].name")
+        bodies[body.name] = body
+
+    joints = []
+    for index, item in enumerate(raw["joint"]):
+        entry = f"joint[{index}]"
+        if not isinstance(item, dict) or set(item) != {"between"}:
+            raise UserError("a joint is a table with exactly one key, "
+                            "between = ['body.point', 'body.point']", source, entry)
+        ends = item["between"]
+        if not isinstance(ends, list) or len(ends) != 2:
+            raise UserError("'between' must list two attach points", source, entry)
+        (a_body, a_point), (b_body, b_point) = (
+            _endpoint(e, bodies, source, f"{entry}.between[{i}]") for i, e in enumerate(ends))
+        if a_body == b_body:
+            raise UserError(f"joint from body {a_body!r} to itself", source, entry)
+        joints.append(Joint(a_body, a_point, b_body, b_point))
+
+    _check_graph(list(bodies.values()), joints, source)
+    return Formation(name, source, description, g, tuple(bodies.values()), tuple(joints))
+
+
+def _check_graph(bodies: list[Body], joints: list[Joint], source: str) -> None:
+    """Require one load and a tree: connected, no closed loop, every quadrotor reaches the load."""
+    loads = [b.name for b in bodies if b.kind == "load"]
+    if len(loads) != 1:
+        raise UserError(f"a formation has exactly one load, found {len(loads)}"
+                        + (f" ({', '.join(loads)})" if loads else ""), source, "body")
+    parent = {b.name: b.name for b in bodies}
+
+    def find(n: str) -> str:
+        while parent[n] != n:
+            n = parent[n]
+        return n
+
+    for index, joint in enumerate(joints):
+        ra, rb = find(joint.a_body), find(joint.b_body)
+        if ra == rb:
+            raise UserError(
+                f"joint {joint.a_body}.{joint.a_point} - {joint.b_body}.{joint.b_point} closes "
+                "a loop; closed kinematic loops are not supported (the joint graph must be a "
+                "tree)", source, f"joint[{index}]")
+        parent[ra] = rb
+    load_root = find(loads[0])
+    for body in bodies:
+        if body.kind == "quadrotor" and find(body.name) != load_root:
+            raise UserError(f"quadrotor {body.name!r} has no path to the load", source,
+                            f"body ({body.name})")
+    for body in bodies:
+        if find(body.name) != load_root:
+            raise UserError(f"body {body.name!r} is not connected to the rest of the formation "
+                            "(the joint graph is disconnected)", source, f"body ({body.name})")

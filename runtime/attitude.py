@@ -1,0 +1,49 @@
+"""Quaternions, rotation matrices and ZYX Euler angles (roll phi, pitch theta, yaw psi).
+
+Quaternions are (w, x, y, z), Hamilton, body to world, as in the generated models.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def euler_to_quat(phi: float, theta: float, psi: float) -> np.ndarray:
+    """Quaternion of the ZYX Euler angles (yaw psi, then pitch theta, then roll phi)."""
+    cr, sr = np.cos(phi / 2), np.sin(phi / 2)
+    cp, sp = np.cos(theta / 2), np.sin(theta / 2)
+    cy, sy = np.cos(psi / 2), np.sin(psi / 2)
+    return np.array([cr * cp * cy + sr * sp * sy, sr * cp * cy - cr * sp * sy,
+                     cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy])
+
+
+def quat_to_euler(q: np.ndarray) -> np.ndarray:
+    """ZYX Euler angles (phi, theta, psi) of a quaternion; works along a trailing batch axis."""
+    w, x, y, z = np.asarray(q, dtype=float)
+    n = w * w + x * x + y * y + z * z
+    phi = np.arctan2(2 * (w * x + y * z), n - 2 * (x * x + y * y))
+    theta = np.arcsin(np.clip(2 * (w * y - z * x) / n, -1.0, 1.0))
+    psi = np.arctan2(2 * (w * z + x * y), n - 2 * (y * y + z * z))
+    return np.array([phi, theta, psi])
+
+
+def quat_to_dcm(q: np.ndarray) -> np.ndarray:
+    """Body-to-world rotation matrix of a quaternion."""
+    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
+    return np.array([
+        [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
+        [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
+        [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+
+
+def axis_angle_to_quat(axis: np.ndarray, angle: float) -> np.ndarray:
+    """Quaternion of a rotation by ``angle`` about ``axis``."""
+    axis = np.asarray(axis, dtype=float)
+    axis = axis / np.linalg.norm(axis)
+    return np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
+
+
+def canonical(q: np.ndarray) -> np.ndarray:
+    """The same rotation with qw >= 0 (a quaternion and its negative are one rotation)."""
+    q = np.asarray(q, dtype=float)
+    return -q if q[0] < 0 else q

@@ -1,0 +1,47 @@
+"""The ``slungload`` command line: one sub-command per module in :mod:`runtime.commands`."""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import sys
+
+from derive.errors import UserError
+
+# Each module has ``add_parser(subparsers)`` and ``run(args) -> int``.
+COMMANDS = ("derive", "simulate", "gains", "linearize", "bench")
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """Build the argument parser with every available sub-command."""
+    parser = argparse.ArgumentParser(
+        prog="slungload",
+        description="Derive, generate and fly models of quadrotor formations with a slung load.",
+    )
+    sub = parser.add_subparsers(dest="command", required=True)
+    for name in COMMANDS:
+        try:
+            module = importlib.import_module(f"runtime.commands.{name}")
+        except ModuleNotFoundError as exc:
+            if exc.name != f"runtime.commands.{name}":
+                raise
+            continue
+        module.add_parser(sub)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; user mistakes print one line and exit with status 2."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.run(args) or 0)
+    except UserError as exc:
+        print(f"slungload: error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("slungload: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

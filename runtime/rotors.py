@@ -1,0 +1,175 @@
+"""Rotor model and plus-configuration mixer (paper eq. 16, NOTES.md).
+
+``U1 = f1 + f2 + f3 + f4``, ``U2 = f4 - f2``, ``U3 = f1 - f3``, ``U4 = t1 + t3 - t2 - t4`` with
+rotor drag torques ``t_i = k_t f_i`` and thrusts ``f_i = k_f rpm_i^2``. Here ``U1`` is the *total*
+thrust (not the LQT's deviation from trim). The body moments are ``(d U2, d U3, U4)`` (eq. 14).
+Rotor 1 is in front, 2 on the right, 3 behind, 4 on the left (forward-right-down body frame), so
+that positive ``U2`` rolls right-wing-down and positive ``U3`` pitches nose-up.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+K_F = 3.43e-7
+"""Thrust coefficient ``k_f`` of Table 1 [N/rpm^2]."""
+K_T = 0.016
+"""Torque-to-thrust ratio ``k_t`` [m]: Table 1's 0.016 m "distance" (NOTES.md)."""
+
+G = 9.81
+QUAD_MASS = 0.65
+# Largest share of cable and load mass one quadrotor carries in the paper's formations: two quads
+# share the 0.2 kg load and two 0.01 kg cables -> 0.11 kg each (three quads: 0.077 kg each).
+LOAD_SHARE_MASS = (0.2 + 2 * 0.01) / 2
+THRUST_TO_WEIGHT = 2.0
+
+
+def mixer_matrix(k_t: float = K_T) -> np.ndarray:
+    """Return ``M`` with ``U = M f`` (eq. 16).
+
+    Parameters
+    ----------
+    k_t : float
+        Rotor torque-to-thrust ratio [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        4x4 matrix; rows ``U1..U4``, columns ``f1..f4``.
+
+    """
+    return np.array(
+        [
+            [1.0, 1.0, 1.0, 1.0],
+            [0.0, -1.0, 0.0, 1.0],
+            [1.0, 0.0, -1.0, 0.0],
+            [k_t, -k_t, k_t, -k_t],
+        ]
+    )
+
+
+def forces_to_inputs(f: np.ndarray, k_t: float = K_T) -> np.ndarray:
+    """Mixer: rotor thrusts ``f1..f4`` [N] to ``U1..U4`` (last axis of length 4)."""
+    return np.asarray(f, dtype=float) @ mixer_matrix(k_t).T
+
+
+def inputs_to_forces(U: np.ndarray, k_t: float = K_T) -> np.ndarray:
+    """Inverse mixer: ``U1..U4`` to rotor thrusts ``f1..f4`` [N] (last axis of length 4).
+
+    The result may have negative thrusts; :func:`saturate` clips them to what rotors can do.
+    """
+    return np.linalg.solve(mixer_matrix(k_t), np.asarray(U, dtype=float).T).T
+
+
+def forces_to_rpm(f: np.ndarray, k_f: float = K_F) -> np.ndarray:
+    """Rotor speeds [rpm] producing thrusts ``f`` [N]; negative thrusts give 0 rpm."""
+    return np.sqrt(np.clip(np.asarray(f, dtype=float), 0.0, None) / k_f)
+
+
+def rpm_to_forces(rpm: np.ndarray, k_f: float = K_F) -> np.ndarray:
+    """Rotor thrusts ``f = k_f rpm^2`` [N]."""
+    return k_f * np.asarray(rpm, dtype=float) ** 2
+
+
+def physical_to_inputs(thrust: float, torques: np.ndarray, d: float) -> np.ndarray:
+    """Convert thrust [N] and body torques ``(tx, ty, tz)`` [N m] to ``U1..U4``.
+
+    Parameters
+    ----------
+    thrust : float
+        Total thrust along body ``-z``.
+    torques : numpy.ndarray
+        Body torques; ``tx = d U2``, ``ty = d U3``, ``tz = U4``.
+    d : float
+        Lever arm of ``U2`` and ``U3`` [m].
+
+    Returns
+    -------
+    numpy.ndarray
+        ``(U1, U2, U3, U4)``.
+
+    """
+    tx, ty, tz = np.asarray(torques, dtype=float)
+    return np.array([thrust, tx / d, ty / d, tz])
+
+
+def inputs_to_physical(U: np.ndarray, d: float) -> tuple[float, np.ndarray]:
+    """Convert ``U1..U4`` to thrust [N] and body torques ``(d U2, d U3, U4)`` [N m]."""
+    U1, U2, U3, U4 = np.asarray(U, dtype=float)
+    return float(U1), np.array([d * U2, d * U3, U4])
+
+
+def _default_max_rpm() -> float:
+    # Four rotors at max speed lift THRUST_TO_WEIGHT times the quad plus its share of the load.
+    per_rotor = THRUST_TO_WEIGHT * (QUAD_MASS + LOAD_SHARE_MASS) * G / 4
+    return float(np.sqrt(per_rotor / K_F))
+
+
+@dataclass(frozen=True)
+class RotorLimits:
+    """Rotor speed limits for the saturation check (the paper only says "no saturation").
+
+    Parameters
+    ----------
+    min_rpm : float
+        Lowest speed; 0 by default (no idle speed is given in the paper).
+    max_rpm : float
+        Highest speed; by default the speed at which the four rotors together give twice the
+        weight of a 0.65 kg quadrotor plus its largest load share (0.11 kg, two-quad formation):
+        ``sqrt(2 * 0.76 * 9.81 / 4 / k_f)`` = about 3297 rpm (hover alone is about 2156 rpm).
+    k_f : float
+        Thrust coefficient [N/rpm^2].
+
+    """
+
+    min_rpm: float = 0.0
+    max_rpm: float = _default_max_rpm()
+    k_f: float = K_F
+
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.min_rpm < self.max_rpm and np.isfinite(self.max_rpm)):
+            raise ValueError(f"need 0 <= min_rpm < max_rpm, got {self.min_rpm}, {self.max_rpm}")
+
+    @property
+    def min_force(self) -> float:
+        """Thrust of one rotor at ``min_rpm`` [N]."""
+        return float(rpm_to_forces(self.min_rpm, self.k_f))
+
+    @property
+    def max_force(self) -> float:
+        """Thrust of one rotor at ``max_rpm`` [N]."""
+        return float(rpm_to_forces(self.max_rpm, self.k_f))
+
+
+def saturate(
+    U: np.ndarray, limits: RotorLimits | None = None, k_t: float = K_T
+) -> tuple[np.ndarray, np.ndarray]:
+    """Clip a command ``U1..U4`` to what the rotors can produce.
+
+    Each rotor's thrust from the inverse mixer is clipped to ``[min_force, max_force]`` and mixed
+    back (per-rotor clipping: the simplest model of a motor at its limit; it does not try to
+    preserve the attitude moments at the expense of thrust).
+
+    Parameters
+    ----------
+    U : numpy.ndarray
+        Commanded ``(U1, U2, U3, U4)`` with ``U1`` the total thrust.
+    limits : RotorLimits, optional
+        Rotor speed limits; :class:`RotorLimits` defaults if omitted.
+    k_t : float
+        Rotor torque-to-thrust ratio [m].
+
+    Returns
+    -------
+    U_sat : numpy.ndarray
+        The achievable ``(U1, U2, U3, U4)``.
+    saturated : numpy.ndarray
+        Boolean per rotor, True where that rotor's thrust was clipped.
+
+    """
+    limits = limits or RotorLimits()
+    f = inputs_to_forces(U, k_t)
+    f_sat = np.clip(f, limits.min_force, limits.max_force)
+    return forces_to_inputs(f_sat, k_t), f_sat != f

@@ -1,0 +1,99 @@
+"""Build state vectors from physical terms, and read physical terms back out of them."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+
+import numpy as np
+
+from derive.errors import UserError
+from runtime.attitude import euler_to_quat
+from runtime.model import Model
+
+
+def make_state(model: Model, root_position: Sequence[float] = (0.0, 0.0, 0.0),
+               root_velocity: Sequence[float] = (0.0, 0.0, 0.0),
+               attitudes: Mapping[str, Sequence[float]] | None = None,
+               rates: Mapping[str, Sequence[float]] | None = None) -> np.ndarray:
+    """State vector from the root's position and velocity and each body's attitude and rate.
+
+    Parameters
+    ----------
+    model : Model
+        The generated model.
+    root_position, root_velocity : sequence of 3 floats
+        World position and velocity of the root body's centre of mass (m, m/s, NED).
+    attitudes : mapping, optional
+        Body name to a quaternion (w, x, y, z), body to world, or to ZYX Euler angles
+        (phi, theta, psi) in radians.  Bodies not named are level.
+    rates : mapping, optional
+        Body name to its angular velocity in its own frame (rad/s).  Bodies not named: zero.
+    """
+    L = model.layout
+    x = np.zeros(L.nx)
+    idx = {n: i for i, n in enumerate(L.state_names)}
+    for k, c in enumerate("xyz"):
+        x[idx[f"{L.root}.{c}"]] = root_position[k]
+        x[idx[f"{L.root}.v{c}"]] = root_velocity[k]
+    for body in L.bodies:
+        x[idx[f"{body}.qw"]] = 1.0
+    for body, att in (attitudes or {}).items():
+        _known(model, body)
+        att = np.asarray(att, dtype=float)
+        if att.shape == (3,):
+            att = euler_to_quat(*att)
+        if att.shape != (4,) or not np.isfinite(att).all() or np.linalg.norm(att) == 0:
+            raise UserError(f"attitude of {body} must be a quaternion (w, x, y, z) or Euler "
+                            f"angles (phi, theta, psi), got {att.tolist()}")
+        att = att / np.linalg.norm(att)
+        for k, c in enumerate("wxyz"):
+            x[idx[f"{body}.q{c}"]] = att[k]
+    for body, w in (rates or {}).items():
+        _known(model, body)
+        for k, c in enumerate("xyz"):
+            x[idx[f"{body}.w{c}"]] = w[k]
+    return x
+
+
+def _known(model: Model, body: str) -> None:
+    if body not in model.layout.bodies:
+        raise UserError(f"unknown body {body!r}; bodies are {', '.join(model.layout.bodies)}")
+
+
+def quaternions(model: Model, x: np.ndarray) -> np.ndarray:
+    """Every body's quaternion (nb, 4), file order."""
+    return np.array([x[i:i + 4] for i in model.layout.quaternion_slots])
+
+
+def rates(model: Model, x: np.ndarray) -> np.ndarray:
+    """Every body's body-frame angular velocity (nb, 3), file order."""
+    start = 3 + 4 * len(model.layout.bodies) + 3
+    return np.asarray(x[start:]).reshape(-1, 3)
+
+
+def joint_residuals(model: Model, x: np.ndarray, params: np.ndarray) -> np.ndarray:
+    """Distance between the two attach points of every joint (m), from positions and attitudes.
+
+    Computed from the world positions and quaternions alone, independently of how the model
+    placed the bodies, so it checks that connected attach points coincide.
+    """
+    from runtime.attitude import quat_to_dcm
+
+    L = model.layout
+    pos = model.positions(x, params)
+    quats = quaternions(model, x)
+    pnames = {n: i for i, n in enumerate(L.param_names)}
+    out = []
+    for a, b in L.joints:
+        ends = []
+        for end in (a, b):
+            body, point = end.split(".")
+            k = L.bodies.index(body)
+            if L.kinds[body] == "cable":
+                half = params[pnames[f"{body}.length"]] / 2
+                r = np.array([0.0, 0.0, -half if point == "top" else half])
+            else:
+                r = np.array([params[pnames[f"{body}.{point}.{c}"]] for c in "xyz"])
+            ends.append(pos[k] + quat_to_dcm(quats[k]) @ r)
+        out.append(np.linalg.norm(ends[0] - ends[1]))
+    return np.array(out)

@@ -1,0 +1,81 @@
+"""Rotor model and plus-configuration mixer (eq. 16)."""
+
+import numpy as np
+import pytest
+
+from runtime.rotors import (
+    K_F,
+    K_T,
+    RotorLimits,
+    forces_to_inputs,
+    forces_to_rpm,
+    inputs_to_forces,
+    inputs_to_physical,
+    physical_to_inputs,
+    rpm_to_forces,
+    saturate,
+)
+
+M, G = 0.65, 9.81
+
+
+def test_mixer_is_eq16():
+    f = np.array([1.0, 2.0, 3.0, 4.0])
+    U = forces_to_inputs(f)
+    # Eq. 16 written out; exact up to float round-off.
+    expected = [f.sum(), f[3] - f[1], f[0] - f[2], K_T * (f[0] + f[2] - f[1] - f[3])]
+    np.testing.assert_allclose(U, expected, rtol=1e-14)
+
+
+def test_mixer_round_trip():
+    rng = np.random.default_rng(0)
+    U = rng.normal(size=(50, 4)) * [5.0, 1.0, 1.0, 0.05]
+    # The mixer is a well-conditioned 4x4 solve: round trip to 1e-12.
+    np.testing.assert_allclose(forces_to_inputs(inputs_to_forces(U)), U, atol=1e-12)
+    f = np.abs(rng.normal(size=(50, 4)))
+    np.testing.assert_allclose(rpm_to_forces(forces_to_rpm(f)), f, rtol=1e-12)
+
+
+def test_rpm_at_hover():
+    rpm = forces_to_rpm(inputs_to_forces([M * G, 0.0, 0.0, 0.0]))
+    # Four equal rotors each carry a quarter of the weight, f = k_f rpm^2.
+    np.testing.assert_allclose(rpm, np.sqrt(M * G / 4 / K_F), rtol=1e-12)
+    assert np.all(rpm > 2000) and np.all(rpm < 2300)  # ~2156 rpm with Table 1's k_f
+
+
+def test_default_limits_give_twice_the_loaded_weight():
+    lim = RotorLimits()
+    carried = (M + (0.2 + 2 * 0.01) / 2) * G  # quad plus its share of load and cables
+    # The documented choice: 4 rotors at max rpm lift 2x what one quadrotor carries.
+    np.testing.assert_allclose(4 * lim.max_force, 2 * carried, rtol=1e-12)
+    assert not saturate([carried, 0, 0, 0], lim)[1].any()
+    assert saturate([2.5 * carried, 0, 0, 0], lim)[1].all()
+
+
+def test_saturation_flags_and_result():
+    lim = RotorLimits(min_rpm=500.0, max_rpm=3000.0)
+    ok = np.array([M * G, 0.1, -0.1, 0.01])
+    U_sat, flags = saturate(ok, lim)
+    assert not flags.any()
+    np.testing.assert_allclose(U_sat, ok, atol=1e-12)  # untouched when feasible
+    # A large roll command: rotor 4 (left) above max, rotor 2 (right) below min.
+    U_sat, flags = saturate([M * G, 4.0, 0.0, 0.0], lim)
+    assert flags.tolist() == [False, True, False, True]
+    f = inputs_to_forces(U_sat)
+    # Clipped forces lie within the limits up to round-off of the mixer round trip.
+    assert np.all(f >= lim.min_force - 1e-12) and np.all(f <= lim.max_force + 1e-12)
+    assert 0 < U_sat[1] < 4.0  # less roll than asked, same sign
+
+
+def test_limits_validation():
+    with pytest.raises(ValueError):
+        RotorLimits(min_rpm=4000.0, max_rpm=3000.0)
+
+
+def test_physical_conversion_round_trip():
+    d = 0.23
+    U = physical_to_inputs(7.0, [0.05, -0.02, 0.003], d)
+    np.testing.assert_allclose(U, [7.0, 0.05 / d, -0.02 / d, 0.003], rtol=1e-14)
+    thrust, torques = inputs_to_physical(U, d)
+    assert thrust == 7.0
+    np.testing.assert_allclose(torques, [0.05, -0.02, 0.003], rtol=1e-14)

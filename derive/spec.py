@@ -191,6 +191,8 @@ def load_formation(name_or_path: str | Path) -> Formation:
         Naming the file, the entry and the problem when the spec is invalid.
     """
     text = str(name_or_path)
+    if re.fullmatch(r"star\d+", text):  # the generated name of star:N
+        text = f"star:{text[4:]}"
     if text.startswith("star:"):
         count = text[5:]
         if not count.isdigit() or not 1 <= int(count) <= STAR_MAX:

@@ -82,15 +82,17 @@ def integrate_adaptive(model: Model, x0: np.ndarray, inputs: InputFn, params: np
     out[0] = x
     for t0, t1 in zip(edges[:-1], edges[1:], strict=True):
         u = inputs(t0)
-        sel = np.flatnonzero((times > t0) & (times <= t1))
+        sel = np.flatnonzero((times > t0) & (times < t1))
+        sel_end = np.flatnonzero(times == t1)
         sol = solve_ivp(lambda t, y, u=u: model.rhs(t, y, u, params), (t0, t1), x,
                         method="DOP853", rtol=rtol, atol=atol,
-                        t_eval=np.concatenate([times[sel], [t1]]) if sel.size else [t1])
+                        t_eval=np.concatenate([times[sel], [t1]]))
+        sel = np.concatenate([sel, sel_end])
         if not sol.success:
             raise NonFiniteStateError(f"integration failed at t = {sol.t[-1]:.6g} s: {sol.message}")
         check_finite(model, t1, sol.y[:, -1])
-        for j, k in enumerate(sel):
-            out[k] = normalise_quaternions(model, sol.y[:, j])
+        for j, k in enumerate(sel):  # the state at t1 is the last column
+            out[k] = normalise_quaternions(model, sol.y[:, min(j, sol.y.shape[1] - 1)])
         x = normalise_quaternions(model, sol.y[:, -1])
         if progress is not None:
             progress(t1)

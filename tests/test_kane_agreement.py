@@ -28,9 +28,10 @@ T_END = 2.0
 # Both integrators run at rtol = atol = 1e-12 (DOP853): their global position errors over 2 s
 # are ~1e-11 m (measured: loosening the Kane run to 1e-10 moves positions by 2e-10 m, and the
 # two models agree to ~5e-12 m at 1e-12). 1e-8 m is over two orders above the integration
-# error, yet far below any modelling difference that matters: a dropped cable spin (FACTS.md:
-# micrometres), a wrong inertia term, a sign error or a wrong lever arm all show at 1e-6 m or
-# more within 2 s.
+# error, yet far below any modelling difference that matters. Measured on the Kane model, over
+# these 2 s: dropping the cable spin inertia moves bodies by 4e-7 m (near_hover) to 8e-6 m
+# (folding), a 1 % change of it by 4e-9 / 8e-8 m, a 1 micrometre shift of quad1's hook by
+# 4e-5 m.
 POSITION_TOL = 1e-8
 
 
@@ -211,8 +212,9 @@ def kane_start(kane, p):
 def test_kane_conserves_energy(kane):
     """With drag off and the thrust replaced by constant world-frame forces (conservative), the
     reference's energy E - sum f.r is constant. The integrator's error (rtol 1e-12) keeps
-    the drift near 1e-11 J on ~20 J; 1e-9 J catches any non-conservative mistake (a missing
-    gyroscopic term or velocity-dependent force changes it by >1e-4 J within 2 s)."""
+    the drift at ~3e-12 J (measured; energies ~40 J); 1e-9 J catches any non-conservative
+    mistake (a missing gyroscopic term or a velocity-dependent force changes it by far more
+    within 2 s)."""
     P = default_params(kane)
     P.update({f"{q}.k{c}": 0.0 for q in kane.tree.quadrotors for c in "xyz"})
     p = kane.param_vector(P)
@@ -381,7 +383,7 @@ def test_energy_agrees_with_reference(kane, ours):
 def test_our_energy_is_conserved(ours):
     """Drag off, thrust and torques zero, constant world-frame forces on the quads (a
     conservative field): E - sum f.r must stay constant along our own trajectory. Drift
-    budget 1e-9 J on ~20 J, as for the reference (integrator tolerance 1e-12)."""
+    budget 1e-9 J, as for the reference (measured 3e-12 J with energies ~40 J)."""
     lay = ours.layout
     P = our_params(ours)
     params = np.asarray(ours.default_params, float).copy()
@@ -443,3 +445,46 @@ def test_trajectory_agrees_with_kane(kane, ours, scenario):
         f"positions disagree by {err.max():.3e} m ({lay.bodies[worst[1]]} at "
         f"t = {t_eval[worst[0]]:.2f} s); per body max: "
         + ", ".join(f"{b} {e:.2e}" for b, e in zip(lay.bodies, err.max(axis=0), strict=True)))
+
+
+def test_three_quad_trajectory_agrees_with_kane():
+    """The same cross-check on the three-quadrotor star (quad_k - cable_k - load), the paper's
+    second topology, against the Kane tree ``star:3`` with three_quad's parameters (its attach
+    points included): thrusts within 1 % of each quad's share, small torques, drag on, tilted
+    and spinning cables. Same tolerance and reason as POSITION_TOL."""
+    from runtime.model import load_model
+
+    model = load_model("three_quad", backend="numpy")
+    kane = kane_tree("star:3")
+    lay = model.layout
+    P = our_params(model)
+    kp = kane.param_vector(P)
+    attitudes = {
+        "quad1": quat_axis_angle((0.0, 0.0, 1.0), 4.0),
+        "cable1": quat_axis_angle((0.2, 1.0, 0.0), 15.0),
+        "cable2": quat_axis_angle((-1.0, 0.3, 0.0), 20.0),
+        "cable3": quat_axis_angle((1.0, 0.5, 0.0), 12.0),
+        "load": quat_axis_angle((0.1, 0.2, 1.0), 7.0),
+    }
+    rng = np.random.default_rng(3)
+    rates = {b: tuple(rng.normal(scale=0.2, size=3)) for b in lay.bodies}
+    rates["cable1"] = (0.1, 0.05, 2.0)
+    inputs = {}
+    for i, q in enumerate(lay.quadrotors):
+        share = P[f"{q}.mass"] + P[f"cable{q[-1]}.mass"] + P["load.mass"] / len(lay.quadrotors)
+        inputs[f"{q}.thrust"] = (1 + 0.01 * (i - 1)) * P["g"] * share
+        inputs[f"{q}.tx"] = 1e-4 * (i + 1)
+        inputs[f"{q}.tz"] = -5e-5
+    u = np.array([inputs.get(n, 0.0) for n in lay.input_names])
+    x0 = our_state(model, attitudes, rates, (0.0, 0.0, -2.0), (0.2, 0.1, 0.0))
+    y0 = kane_state_from_ours(kane, model, x0, kp)
+    t_eval = np.linspace(0.0, T_END, 101)
+    sol = solve_ivp(model.rhs, (0.0, T_END), x0, method="DOP853", rtol=1e-12, atol=1e-12,
+                    t_eval=t_eval, args=(u, model.default_params))
+    assert sol.success, sol.message
+    p_ours = np.array([np.asarray(model.positions(x, model.default_params)) for x in sol.y.T])
+    p_kane, _ = kane.simulate(y0, kp, t_eval, inputs=kane.input_vector(inputs))
+    err = np.linalg.norm(p_ours - p_kane[:, reorder(model, kane), :], axis=2)
+    print(f"\nthree_quad: max |dp| = {err.max():.3e} m")
+    assert np.max(np.linalg.norm(p_ours - p_ours[0], axis=2)) > 0.1
+    assert err.max() < POSITION_TOL, dict(zip(lay.bodies, err.max(axis=0), strict=True))

@@ -1,0 +1,45 @@
+"""``slungload simulate``: an open-loop scenario, or a closed-loop formation flight."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+
+def add_parser(sub: argparse._SubParsersAction) -> None:
+    """Register the ``simulate`` sub-command."""
+    p = sub.add_parser("simulate", help="simulate a scenario and write its outputs",
+                       description="Simulate a scenario (a built-in name such as paper-two-quad, "
+                       "or a TOML file) and write trajectory.csv, summary.json and, for "
+                       "formation flights, figures, an animation and report.md.")
+    p.add_argument("scenario", help="scenario file or built-in flight name")
+    p.add_argument("--out", type=Path, required=True, help="output folder")
+    p.add_argument("--backend", choices=("numpy", "casadi", "c"), default=None,
+                   help="override the scenario's backend")
+    p.add_argument("--no-figures", action="store_true", help="flights: skip PNGs and GIF")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Run the scenario and print where the outputs are."""
+    try:
+        from runtime import flight
+    except ImportError:
+        flight = None
+    if flight is not None and flight.is_flight_scenario(args.scenario):
+        from runtime.closed_loop import run_flight
+
+        summary = run_flight(args.scenario, args.out, backend=args.backend or "c",
+                             figures=not args.no_figures, animation=not args.no_figures)
+    else:
+        from runtime.scenario import load_scenario, run_scenario
+
+        scenario = load_scenario(args.scenario)
+        if args.backend:
+            scenario.backend = args.backend
+        summary = run_scenario(scenario, args.out)
+    keys = [k for k in ("max_joint_residual_m", "wall_time_s", "real_time_factor") if k in summary]
+    print(json.dumps({k: summary[k] for k in keys}, indent=1))
+    print(f"wrote {args.out}/")
+    return 0

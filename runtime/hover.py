@@ -1,0 +1,48 @@
+"""Hover thrusts of any formation: the thrusts that hold it level and still."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from runtime.model import Model
+from runtime.state import make_state
+
+
+def level_state(model: Model, root_position: tuple[float, float, float] = (0.0, 0.0, -10.0)
+                ) -> np.ndarray:
+    """Every body level and at rest, cables vertical, the root at ``root_position``."""
+    return make_state(model, root_position)
+
+
+def hover_thrusts(model: Model, params: np.ndarray,
+                  x: np.ndarray | None = None) -> dict[str, float]:
+    """Thrust of each quadrotor that makes every acceleration zero at the level state.
+
+    The right-hand side is affine in the inputs, so the thrusts solve a linear least-squares
+    problem on the thrust columns; the residual says whether the formation can hover level
+    with vertical thrust alone (it can when the load hangs below its attach points' centroid).
+
+    Raises
+    ------
+    ValueError
+        If the best thrusts leave an acceleration above 1e-9 (no level hover exists).
+    """
+    L = model.layout
+    x = level_state(model) if x is None else x
+    u0 = np.zeros(L.nu)
+    vel = slice(3 + 4 * len(L.bodies), L.nx)
+    base = model.rhs(0.0, x, u0, params)[vel]
+    cols = []
+    for q in L.quadrotors:
+        u = u0.copy()
+        u[L.input_index(f"{q}.thrust")] = 1.0
+        cols.append(model.rhs(0.0, x, u, params)[vel] - base)
+    thrust, *_ = np.linalg.lstsq(np.column_stack(cols), -base, rcond=None)
+    u = u0.copy()
+    for q, t in zip(L.quadrotors, thrust, strict=True):
+        u[L.input_index(f"{q}.thrust")] = t
+    residual = np.abs(model.rhs(0.0, x, u, params)[vel]).max()
+    if residual > 1e-9:
+        raise ValueError(f"{L.name}: no level hover with vertical thrusts (accelerations "
+                         f"{residual:.3g} remain)")
+    return dict(zip(L.quadrotors, map(float, thrust), strict=True))

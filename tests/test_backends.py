@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 import sympy as sp
-
 from conftest import model, random_state
+
 from derive import algebra as al
 from derive import newton_euler as ne
 from derive.spec import load_formation

@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from conftest import model, params_without
+
 from runtime import integrate
 from runtime.state import make_state
 

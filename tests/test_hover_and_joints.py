@@ -2,8 +2,8 @@
 
 import numpy as np
 import pytest
-
 from conftest import model, random_state
+
 from runtime import integrate
 from runtime.state import joint_residuals, make_state
 

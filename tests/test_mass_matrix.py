@@ -2,7 +2,6 @@
 
 import numpy as np
 import pytest
-
 from conftest import model, random_state
 
 TOPOLOGIES = ["two_quad", "three_quad", "star1", "star5", "star8"]

@@ -60,6 +60,9 @@ FUNCTIONS: dict[str, tuple[tuple[str, ...], tuple[str, ...], Callable[[ne.System
     "joint_forces": (("x", "u", "p"), ("forces",), _joint_forces),
 }
 
+# Built from ``rhs`` by forward-mode differentiation (SymPy and CasADi alike).
+DERIVED = {"rhs_jvp": (("x", "u", "p", "dx", "du"), ("dxdot",))}
+
 
 def output_shapes(layout: Layout) -> dict[str, list[tuple[int, ...]]]:
     """Shape of every output of every function, for docstrings and the C API."""
@@ -70,4 +73,5 @@ def output_shapes(layout: Layout) -> dict[str, list[tuple[int, ...]]]:
         "kinematics": [(nb, 3), (nb, 3)],
         "energy": [(2,)],
         "joint_forces": [(nj, 3)],
+        "rhs_jvp": [(layout.nx,)],
     }

@@ -20,7 +20,7 @@ from pathlib import Path
 from derive import casadi_model, render
 from derive.errors import UserError
 from derive.spec import STAR_MAX, Formation, load_formation, shipped_names
-from derive.sympy_model import build_program
+from derive.sympy_model import build_jvp_program, build_program
 from derive.topology import default_params, make_layout
 
 GENERATED = Path(__file__).resolve().parent.parent / "generated"
@@ -52,6 +52,7 @@ def generate_files(formation: Formation) -> tuple[dict[str, str], dict[str, floa
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
     programs = {name: build_program(layout, name) for name in PYTHON_FUNCTIONS}
+    programs["rhs_jvp"] = build_jvp_program(layout)
     timings["sympy"] = time.perf_counter() - t0
     t0 = time.perf_counter()
     functions = casadi_model.casadi_functions(layout)

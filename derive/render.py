@@ -13,7 +13,7 @@ import casadi as ca
 import jinja2
 
 from derive.document import document_view
-from derive.functions import FUNCTIONS, output_shapes
+from derive.functions import DERIVED, FUNCTIONS, output_shapes
 from derive.spec import Formation
 from derive.sympy_model import Program, pycode
 from derive.topology import Layout, default_params
@@ -80,7 +80,7 @@ def python_view(formation: Formation, layout: Layout, programs: dict[str, Progra
     shapes = output_shapes(layout)
     functions = []
     for name, prog in programs.items():
-        _, out_names, _ = FUNCTIONS[name]
+        out_names = FUNCTIONS[name][1] if name in FUNCTIONS else DERIVED[name][1]
         outs = [{"name": o, "shape": shape, "entries": [pycode(e) for e in entries]}
                 for o, shape, entries in zip(out_names, shapes[name], prog.outputs, strict=True)]
         returns = ", ".join(f"{o['name']} with shape {o['shape']} (+ batch)" for o in outs)
@@ -90,7 +90,8 @@ def python_view(formation: Formation, layout: Layout, programs: dict[str, Progra
             "assignments": [(str(s), pycode(e)) for s, e in prog.assignments], "outputs": outs})
     return {**_common(formation, layout, op_counts), "header_py": header(
         formation, "model.py.jinja", "py"), "functions": functions,
-        "sizes": {"x": layout.nx, "u": layout.nu, "p": layout.np},
+        "sizes": {"x": layout.nx, "u": layout.nu, "p": layout.np, "dx": layout.nx,
+                  "du": layout.nu},
         "state_doc": _slot_doc(layout.state_names), "input_doc": _slot_doc(layout.input_names),
         "param_doc": _slot_doc(layout.param_names, default_params(formation))}
 

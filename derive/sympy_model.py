@@ -12,7 +12,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import sympy as sp
-from sympy.printing.pycode import PythonCodePrinter
 
 from derive import algebra as al
 from derive import newton_euler as ne
@@ -47,7 +46,7 @@ class Program:
     def op_count(self) -> int:
         """Arithmetic operations, counted by SymPy, over assignments and outputs."""
         exprs = [e for _, e in self.assignments] + [e for o in self.outputs for e in o]
-        return int(sum(sp.count_ops(e) for e in exprs))
+        return sum(count_ops(e) for e in exprs)
 
 
 def build_program(layout: Layout, fname: str) -> Program:
@@ -80,22 +79,139 @@ def build_program(layout: Layout, fname: str) -> Program:
                    tuple(tuple(o) for o in outputs))
 
 
-class _Printer(PythonCodePrinter):
-    """Plain Python arithmetic that broadcasts over NumPy arrays (no math-module calls)."""
+def build_jvp_program(layout: Layout) -> Program:
+    """Forward-mode derivative of ``rhs``: (d xdot/d x) dx + (d xdot/d u) du.
 
-    def _print_Pow(self, expr: Any, rational: bool = False) -> str:
-        base, exp = expr.args
-        if exp == 2:
-            b = self.parenthesize(base, 100)
-            return f"{b}*{b}"
-        if exp == -1:
-            return f"1/{self.parenthesize(base, 100)}"
-        return super()._print_Pow(expr, rational=rational)
+    Each assignment s = e(v...) gets a tangent d_s = sum over v of (de/dv) d_v, differentiated
+    by SymPy one small expression at a time, so the program stays a few times the size of
+    ``rhs`` (a dense symbolic Jacobian would be nx times).
+    """
+    base = build_program(layout, "rhs")
+    tangent: dict[Any, Any] = {}
+    inputs = list(base.inputs)
+    for local, arg, slot in base.inputs:
+        if arg in ("x", "u"):
+            d = sp.Symbol(f"d_{local}", real=True)
+            tangent[sp.Symbol(local, real=True)] = d
+            inputs.append((str(d), f"d{arg}", slot))
+
+    def derivative(expr: Any) -> Any:
+        return _forward(expr, tangent, {})
+
+    assignments = []
+    for symbol, expr in base.assignments:
+        assignments.append((symbol, expr))
+        d = derivative(expr)
+        if d != 0:
+            tangent[symbol] = sp.Symbol(f"d_{symbol}", real=True)
+            assignments.append((tangent[symbol], d))
+    outputs = (tuple(derivative(e) for e in base.outputs[0]),)
+    needed: set[Any] = set()
+    for e in outputs[0]:
+        needed |= e.free_symbols
+    kept = []
+    for symbol, expr in reversed(assignments):
+        if symbol in needed:
+            kept.append((symbol, expr))
+            needed |= expr.free_symbols
+    kept.reverse()
+    inputs = [i for i in inputs if sp.Symbol(i[0], real=True) in needed]
+    return Program("rhs_jvp", ("x", "u", "p", "dx", "du"), tuple(inputs), tuple(kept), outputs)
 
 
-_PRINTER = _Printer({"fully_qualified_modules": False, "standard": "python3"})
+def _forward(expr: Any, tangent: dict[Any, Any], memo: dict[Any, Any]) -> Any:
+    """Forward-mode derivative of ``expr`` in one pass over its tree (sum, product, power).
+
+    ``tangent`` maps symbols to their tangents; symbols not in it are constants.  One pass is
+    several times faster than a ``sympy.diff`` per free symbol on these sums of products.
+    """
+    if expr in memo:
+        return memo[expr]
+    if expr.is_Symbol:
+        out = tangent.get(expr, sp.S.Zero)
+    elif expr.is_Number:
+        out = sp.S.Zero
+    elif expr.is_Add:
+        out = sp.Add(*[_forward(a, tangent, memo) for a in expr.args])
+    elif expr.is_Mul:
+        args = expr.args
+        terms = []
+        for i, a in enumerate(args):
+            da = _forward(a, tangent, memo)
+            if da != 0:
+                terms.append(sp.Mul(*args[:i], *args[i + 1:], da))
+        out = sp.Add(*terms)
+    elif expr.is_Pow and expr.exp.is_Number:
+        db = _forward(expr.base, tangent, memo)
+        out = sp.S.Zero if db == 0 else expr.exp * expr.base ** (expr.exp - 1) * db
+    else:
+        raise NotImplementedError(f"no forward rule for {type(expr).__name__}")
+    memo[expr] = out
+    return out
 
 
 def pycode(expr: Any) -> str:
-    """Print one expression as Python source."""
-    return _PRINTER.doprint(expr)
+    """Print one expression as plain Python arithmetic that broadcasts over NumPy arrays.
+
+    A small printer for the only node types the derivation makes (sums, products, integer
+    powers, symbols, rationals): SymPy's general printer spends most of its time re-sorting
+    terms.  Terms are printed in SymPy's own argument order, which does not depend on hashing.
+    """
+    if expr.is_Symbol:
+        return expr.name
+    if expr.is_Integer:
+        return str(int(expr))
+    if expr.is_Rational:
+        return f"({expr.p}/{expr.q})"
+    if expr.is_Float:
+        return repr(float(expr))
+    if expr.is_Add:
+        out = ""
+        for k, term in enumerate(expr.args):
+            text = pycode(term)
+            if text.startswith("-"):
+                out += (" - " if k else "-") + text[1:]
+            else:
+                out += (" + " if k else "") + text
+        return out
+    if expr.is_Mul:
+        num, den, sign = [], [], ""
+        for a in expr.args:
+            if a.is_Number and a.is_negative:
+                sign = "-" if not sign else ""
+                a = -a
+                if a == 1:
+                    continue
+            if a.is_Pow and a.exp.is_Integer and a.exp < 0:
+                den.append(_factor(a.base ** (-a.exp)))
+            else:
+                num.append(_factor(a))
+        text = "*".join(num) if num else "1"
+        if den:
+            text += "/" + (den[0] if len(den) == 1 else "(" + "*".join(den) + ")")
+        return sign + text
+    if expr.is_Pow and expr.exp.is_Integer:
+        base = _factor(expr.base)
+        n = int(expr.exp)
+        if n == 2:
+            return f"({base}*{base})"
+        if n == -1:
+            return f"(1/{base})"
+        return f"({base}**{n})"
+    raise NotImplementedError(f"cannot print {type(expr).__name__}")
+
+
+def _factor(expr: Any) -> str:
+    """A factor of a product: sums and negative numbers in parentheses."""
+    text = pycode(expr)
+    return f"({text})" if expr.is_Add or text.startswith("-") else text
+
+
+def count_ops(expr: Any) -> int:
+    """Arithmetic operations of an expression as :func:`pycode` prints it (+, -, *, /, neg)."""
+    if expr.is_Atom:
+        return 0
+    inner = sum(count_ops(a) for a in expr.args)
+    if expr.is_Pow:
+        return inner + (1 if expr.exp in (2, -1) else 2)
+    return inner + len(expr.args) - 1

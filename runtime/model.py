@@ -137,7 +137,6 @@ class Model:
         self._lock = json.loads((root / self.name / "model.lock.json").read_text())
         self._check_tools()
         self._impl: Any = None
-        self._jac: Any = None
         if backend == "c":
             try:
                 self._impl = _CModel(self)
@@ -227,16 +226,12 @@ class Model:
                   params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``d xdot/d x`` (nx, nx) and ``d xdot/d u`` (nx, nu) by automatic differentiation.
 
-        The C backend builds them from the generated forward-mode derivative; the others use
-        CasADi's dense Jacobian.
+        The NumPy and C backends build them column by column from their generated forward-mode
+        derivative ``rhs_jvp``; the CasADi backend uses CasADi's dense Jacobian.
         """
-        impl = self._impl if self._impl is not None else self._casadi()
-        return impl.jacobians(x, u, params)
-
-    def _casadi(self) -> _CasadiModel:
-        if self._jac is None:
-            self._jac = _CasadiModel(self)
-        return self._jac
+        if self._impl is None:
+            return self._py.rhs_D_x(x, u, params), self._py.rhs_D_u(x, u, params)
+        return self._impl.jacobians(x, u, params)
 
     def rk4(self, x: np.ndarray, u: np.ndarray, params: np.ndarray, dt: float,
             steps: int = 1) -> np.ndarray:

@@ -82,3 +82,19 @@ def test_tree_elimination_matches_dense_block_form(name, rng):
         got = sol[nx + ny:].reshape(-1, 3)
         for k, j in enumerate(order):
             assert np.allclose(got[k], forces[j], rtol=1e-7, atol=1e-8 * scale)
+
+
+@pytest.mark.parametrize("name", ["two_quad", "three_quad", "star2"])
+def test_jacobians_agree_across_backends(name, rng):
+    """NumPy (SymPy forward mode), C (CasADi forward mode) and CasADi's dense AD Jacobian."""
+    ms = {b: model(name, b) for b in ("numpy", "casadi", "c")}
+    ref = ms["casadi"]
+    x = random_state(ref, rng)
+    u = rng.normal(size=ref.layout.nu)
+    p = ref.default_params
+    jx, ju = ref.jacobians(x, u, p)
+    for b, m in ms.items():
+        gx, gu = m.jacobians(x, u, p)
+        # Exact derivatives of the same expressions: agreement to rounding.
+        assert np.abs(gx - jx).max() <= 1e-11 * np.abs(jx).max(), b
+        assert np.abs(gu - ju).max() <= 1e-11 * np.abs(ju).max(), b

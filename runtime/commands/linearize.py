@@ -1,0 +1,73 @@
+"""``slungload linearize``: A, B, C, D of a formation around a trim, written to a file."""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from derive.errors import UserError
+
+BACKENDS = ("c", "casadi", "numpy")
+
+
+def add_parser(subparsers: argparse._SubParsersAction) -> None:
+    """Register the ``linearize`` sub-command."""
+    p = subparsers.add_parser(
+        "linearize",
+        help="linearize a formation around hover or steady flight and export A, B, C, D",
+        description="Solve for a trim of the whole formation (quadrotors, cables, load) and "
+        "write its linearization in minimal coordinates (attitude errors as rotation vectors) "
+        "with state, input and output names.",
+    )
+    p.add_argument("topology", metavar="TOPOLOGY",
+                   help="generated model: two_quad, three_quad, starN or star:N")
+    p.add_argument("--trim", default="hover", metavar="hover|level:VX[,VY,VZ]",
+                   help="hover, or steady flight at a world NED velocity in m/s "
+                   "(default hover)")
+    p.add_argument("--heading", default="0", metavar="DEG",
+                   help="yaw every body is trimmed at, degrees (default 0)")
+    p.add_argument("--outputs", default=None, metavar="NAME,...",
+                   help="output names (default: the full minimal state); e.g. quad1.x,load.psi")
+    p.add_argument("--format", choices=("npz", "mat", "json"), default=None,
+                   help="file format (default: from the --out suffix)")
+    p.add_argument("--out", required=True, type=Path, metavar="FILE", help="file to write")
+    p.add_argument("--backend", choices=BACKENDS, default="c",
+                   help="model backend for the Jacobians (default c)")
+    p.set_defaults(run=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Trim, linearize and write the file; print a one-line summary."""
+    import numpy as np
+
+    from runtime.linearize import FORMATS, linearize, save
+    from runtime.model import load_model
+    from runtime.trim import parse_trim, solve_trim
+
+    velocity = parse_trim(args.trim)
+    try:
+        heading = math.radians(float(args.heading))
+    except ValueError:
+        raise UserError(f"--heading: {args.heading!r} is not a number") from None
+    if not math.isfinite(heading):
+        raise UserError(f"--heading: {args.heading!r} is not a finite number")
+    fmt = args.format or args.out.suffix.lstrip(".").lower()
+    if fmt not in FORMATS:
+        raise UserError(f"--out {args.out}: cannot tell the format from the suffix; give "
+                        f"--format ({', '.join(FORMATS)})")
+    model = load_model(args.topology, args.backend)
+    trim = solve_trim(model, velocity, heading=heading)
+    outputs = None
+    if args.outputs is not None:
+        outputs = [s.strip() for s in args.outputs.split(",") if s.strip()]
+        if not outputs:
+            raise UserError("--outputs: give at least one output name")
+    lin = linearize(model, trim, outputs=outputs)
+    path = save(lin, args.out, fmt)
+    eig = np.linalg.eigvals(lin.A)
+    print(f"{model.layout.name}: {trim.kind} trim at {[float(v) for v in trim.velocity]} m/s "
+          f"(residual {trim.residual:.2g}); A {lin.A.shape[0]}x{lin.A.shape[1]}, "
+          f"B {lin.B.shape[0]}x{lin.B.shape[1]}, C {lin.C.shape[0]}x{lin.C.shape[1]}; "
+          f"max Re(eig A) {eig.real.max():.4g}; wrote {path}")
+    return 0

@@ -47,17 +47,22 @@ def casadi_functions(layout: Layout, dense_jacobians: bool = False) -> dict[str,
     return out
 
 
-C_FUNCTIONS = ("rhs", "mass_matrix", "kinematics", "energy", "joint_forces", "rhs_jvp")
+# Two translation units: what a simulation needs, compiled on first use, and the rest
+# (Jacobians, mass matrix, joint forces), compiled when first asked for.  rhs_jvp alone takes
+# more compile time than everything else together.
+C_PARTS = {"": ("rhs", "kinematics", "energy"),
+           "_aux": ("mass_matrix", "joint_forces", "rhs_jvp")}
 
 
-def generate_c(layout: Layout, functions: dict[str, ca.Function], folder: Path) -> str:
+def generate_c(layout: Layout, functions: dict[str, ca.Function], folder: Path,
+               part: str = "") -> str:
     """Write the CasADi C source and header into ``folder``; return the base file name.
 
     The file name is fixed per topology because CasADi builds internal symbol names from it.
     """
-    base = f"{layout.name}_casadi"
+    base = f"{layout.name}_casadi{part}"
     gen = ca.CodeGenerator(f"{base}.c", {"with_header": True})
-    for name in C_FUNCTIONS:
+    for name in C_PARTS[part]:
         gen.add(functions[name])
     gen.generate(str(folder) + "/")
     return base

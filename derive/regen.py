@@ -1,7 +1,8 @@
 """Generate a topology's files, write them without ever losing the old ones, check staleness.
 
 ``generated/<name>/`` holds, for one topology: ``model.py`` (NumPy), the CasADi C source
-and header (``<name>_casadi.c``), the thin C API (``<name>_api.c``), ``equations.md`` and
+and header (``<name>_casadi.c``, with ``_aux`` the functions a simulation does not need), the
+thin C API (``<name>_api.c``, ``<name>_api_aux.c``), ``equations.md`` and
 ``model.lock.json`` (canonical spec and hash, layout, tool versions, file hashes).
 ``generated/MANIFEST.json`` lists the models and the versions of the tools that shaped their bytes.
 """
@@ -69,17 +70,18 @@ def generate_files(formation: Formation) -> tuple[dict[str, str], dict[str, floa
         render.python_view(formation, layout, programs, op_counts))
     files["equations.md"] = env.get_template("equations.md.jinja").render(
         render.document_context(formation, layout, op_counts))
-    c_functions = {k: functions[k] for k in casadi_model.C_FUNCTIONS}
-    with tempfile.TemporaryDirectory() as tmp:
-        base = casadi_model.generate_c(layout, c_functions, Path(tmp))
+    for part, names in casadi_model.C_PARTS.items():
+        c_functions = {k: functions[k] for k in names}
+        with tempfile.TemporaryDirectory() as tmp:
+            base = casadi_model.generate_c(layout, c_functions, Path(tmp), part)
+            for ext in ("c", "h"):
+                text = (Path(tmp) / f"{base}.{ext}").read_text()
+                files[f"{base}.{ext}"] = render.header(formation, "casadi CodeGenerator",
+                                                       "c") + "\n" + text
+        api = f"{layout.name}_api{part}"
+        view = render.c_api_view(formation, layout, c_functions, base, api)
         for ext in ("c", "h"):
-            text = (Path(tmp) / f"{base}.{ext}").read_text()
-            files[f"{base}.{ext}"] = render.header(formation, "casadi CodeGenerator",
-                                                   "c") + "\n" + text
-    api = f"{layout.name}_api"
-    view = render.c_api_view(formation, layout, c_functions, base, api)
-    for ext in ("c", "h"):
-        files[f"{api}.{ext}"] = env.get_template(f"model_api.{ext}.jinja").render(view)
+            files[f"{api}.{ext}"] = env.get_template(f"model_api.{ext}.jinja").render(view)
     lock = {
         "schema": render.SCHEMA,
         "name": layout.name,

@@ -126,9 +126,11 @@ def c_api_view(formation: Formation, layout: Layout, functions: dict[str, ca.Fun
             "sz_arg": max(f.sz_arg(), 1), "sz_res": max(f.sz_res(), 1),
             "sz_iw": max(f.sz_iw(), 1), "sz_w": max(f.sz_w(), 1)})
     guard = f"SLUNGLOAD_{api_base.upper()}_H"
+    main = "rhs" in functions
     return {**_common(formation, layout, {}), "header_c": header(
         formation, "model_api.c.jinja", "c"), "functions": entries, "prefix": layout.name,
         "guard": guard, "api_header": f"{api_base}.h", "casadi_header": f"{casadi_base}.h",
+        "with_rk4": main, "with_jacobians": "rhs_jvp" in functions,
         "steps_doc": "Fixed-step RK4 from x over `steps` steps of dt with constant u; "
                      "quaternions renormalised after each step."}
 

@@ -291,15 +291,17 @@ class _CModel:
         self.model = model
         folder = model.root / model.name
         n = model.name
+        self.folder = folder
         self.lib = cbuild.load_library(cbuild.build(
             [folder / f"{n}_api.c", folder / f"{n}_casadi.c"], n))
+        self.aux: ctypes.CDLL | None = None  # compiled on first use
         L = model.layout
         self.sizes = {"x": L.nx, "u": L.nu, "p": L.np}
         nb, nj = len(L.bodies), len(L.joints)
         self.out_sizes = {"rhs": [L.nx], "mass_matrix": [L.nv * L.nv],
                           "kinematics": [3 * nb, 3 * nb], "energy": [2],
                           "joint_forces": [3 * nj]}
-        self.fn = {k: getattr(self.lib, f"{n}_api_{k}") for k in self.out_sizes}
+        self.fn = {k: getattr(self.lib, f"{n}_api_{k}") for k in ("rhs", "kinematics", "energy")}
         self.rk4_fn = getattr(self.lib, f"{n}_api_rk4")
         self.rk4_fn.argtypes = [_DP, _DP, _DP, ctypes.c_double, ctypes.c_int, _DP]
 
@@ -313,7 +315,19 @@ class _CModel:
             raise ValueError(f"{self.model.name}: {what} must have shape ({n},), got {a.shape}")
         return a
 
+    def _aux(self, fname: str) -> Any:
+        """A function of the auxiliary library (Jacobians, mass matrix, joint forces)."""
+        if self.aux is None:
+            from runtime import cbuild
+
+            n = self.model.name
+            self.aux = cbuild.load_library(cbuild.build(
+                [self.folder / f"{n}_api_aux.c", self.folder / f"{n}_casadi_aux.c"], f"{n}_aux"))
+        return getattr(self.aux, f"{self.model.name}_api_{fname}")
+
     def call(self, fname: str, *args: np.ndarray) -> list[np.ndarray]:
+        if fname not in self.fn:
+            self.fn[fname] = self._aux(fname)
         names = ("x", "u", "p") if len(args) == 3 else ("x", "p")
         ins = [self._vec(a, self.sizes[k], k) for a, k in zip(args, names, strict=True)]
         outs = [np.empty(n) for n in self.out_sizes[fname]]
@@ -339,6 +353,6 @@ class _CModel:
         x, u, p = (self._vec(a, self.sizes[k], k) for a, k in ((x, "x"), (u, "u"), (p, "p")))
         jx, ju = np.empty(L.nx * L.nx), np.empty(L.nx * L.nu)
         for fname, out in (("rhs_D_x", jx), ("rhs_D_u", ju)):
-            if getattr(self.lib, f"{n}_api_{fname}")(*map(self._ptr, (x, u, p, out))):
+            if self._aux(fname)(*map(self._ptr, (x, u, p, out))):
                 raise RuntimeError(f"{n}_api_{fname} failed")
         return jx.reshape(L.nx, L.nx, order="F"), ju.reshape(L.nx, L.nu, order="F")

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import csv
 import json
 import os
 import sys
@@ -14,9 +13,8 @@ from typing import Any
 
 import numpy as np
 
-from runtime.attitude import canonical
 from runtime.model import Model
-from runtime.state import joint_residuals, quaternions, rates
+from runtime.state import attach_vector
 
 
 def body_columns(model: Model, times: np.ndarray, states: np.ndarray,
@@ -27,15 +25,11 @@ def body_columns(model: Model, times: np.ndarray, states: np.ndarray,
     """
     cols: dict[str, np.ndarray] = {"t": np.asarray(times, dtype=float)}
     L = model.layout
-    nb = len(L.bodies)
-    pos = np.empty((len(times), nb, 3))
-    vel = np.empty_like(pos)
-    quat = np.empty((len(times), nb, 4))
-    omega = np.empty_like(pos)
-    for k, x in enumerate(states):
-        pos[k], vel[k] = model.kinematics(x, params)
-        quat[k] = [canonical(q) for q in quaternions(model, x)]
-        omega[k] = rates(model, x)
+    states = np.asarray(states, dtype=float)
+    pos, vel = batch_kinematics(model, states, params)
+    quat = np.stack([states[:, i:i + 4] for i in L.quaternion_slots], axis=1)
+    quat *= np.where(quat[:, :, :1] < 0, -1.0, 1.0)  # qw >= 0: the same rotation
+    omega = states[:, L.nx - 3 * len(L.bodies):].reshape(len(states), -1, 3)
     for i, b in enumerate(L.bodies):
         for j, c in enumerate("xyz"):
             cols[f"{b}.{c}"] = pos[:, i, j]
@@ -48,9 +42,46 @@ def body_columns(model: Model, times: np.ndarray, states: np.ndarray,
     return cols
 
 
+def batch_kinematics(model: Model, states: np.ndarray,
+                     params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World CoM positions and velocities along a trajectory, each (T, nb, 3).
+
+    Uses the generated NumPy module, which evaluates the whole trajectory as one batch.
+    """
+    pos, vel = model._py.kinematics(np.asarray(states, dtype=float).T,
+                                    np.asarray(params, dtype=float)[:, None])
+    return np.moveaxis(pos, -1, 0), np.moveaxis(vel, -1, 0)
+
+
 def max_joint_residual(model: Model, states: np.ndarray, params: np.ndarray) -> float:
-    """Largest distance between connected attach points over a trajectory (m)."""
-    return float(max(joint_residuals(model, x, params).max() for x in states))
+    """Largest distance between connected attach points over a trajectory (m).
+
+    Like :func:`runtime.state.joint_residuals`, from positions and attitudes alone.
+    """
+    L = model.layout
+    states = np.asarray(states, dtype=float)
+    pos, _ = batch_kinematics(model, states, params)
+    worst = 0.0
+    for a, b in L.joints:
+        ends = []
+        for end in (a, b):
+            body, point = end.split(".")
+            k = L.bodies.index(body)
+            q = states[:, L.quaternion_slots[k]:L.quaternion_slots[k] + 4]
+            ends.append(pos[:, k] + np.einsum("tij,j->ti", dcm_batch(q),
+                                              attach_vector(model, params, body, point)))
+        worst = max(worst, float(np.linalg.norm(ends[0] - ends[1], axis=1).max()))
+    return worst
+
+
+def dcm_batch(q: np.ndarray) -> np.ndarray:
+    """Body-to-world rotation matrices (T, 3, 3) of quaternions (T, 4)."""
+    q = q / np.linalg.norm(q, axis=1, keepdims=True)
+    w, x, y, z = q.T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
+        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
+        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], 1)
 
 
 def _atomic(path: Path, write: Any) -> None:
@@ -72,10 +103,8 @@ def write_csv(path: Path, columns: Mapping[str, Iterable[float]]) -> None:
     data = np.column_stack([np.asarray(columns[n], dtype=float) for n in names])
 
     def write(fh: Any) -> None:
-        w = csv.writer(fh)
-        w.writerow(names)
-        for row in data:
-            w.writerow([repr(float(v)) for v in row])
+        fh.write(",".join(names) + "\n")
+        np.savetxt(fh, data, fmt="%.17g", delimiter=",")  # 17 digits: round-trips a double
 
     _atomic(path, write)
 

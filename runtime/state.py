@@ -82,18 +82,22 @@ def joint_residuals(model: Model, x: np.ndarray, params: np.ndarray) -> np.ndarr
     L = model.layout
     pos = model.positions(x, params)
     quats = quaternions(model, x)
-    pnames = {n: i for i, n in enumerate(L.param_names)}
     out = []
     for a, b in L.joints:
         ends = []
         for end in (a, b):
             body, point = end.split(".")
             k = L.bodies.index(body)
-            if L.kinds[body] == "cable":
-                half = params[pnames[f"{body}.length"]] / 2
-                r = np.array([0.0, 0.0, -half if point == "top" else half])
-            else:
-                r = np.array([params[pnames[f"{body}.{point}.{c}"]] for c in "xyz"])
-            ends.append(pos[k] + quat_to_dcm(quats[k]) @ r)
+            ends.append(pos[k] + quat_to_dcm(quats[k]) @ attach_vector(model, params, body,
+                                                                       point))
         out.append(np.linalg.norm(ends[0] - ends[1]))
     return np.array(out)
+
+
+def attach_vector(model: Model, params: np.ndarray, body: str, point: str) -> np.ndarray:
+    """Body-frame position of an attach point from the parameter vector."""
+    names = model.layout.param_names
+    if model.layout.kinds[body] == "cable":
+        half = params[names.index(f"{body}.length")] / 2
+        return np.array([0.0, 0.0, -half if point == "top" else half])
+    return np.array([params[names.index(f"{body}.{point}.{c}")] for c in "xyz"])

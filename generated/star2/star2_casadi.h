@@ -38,24 +38,6 @@ int star2_rhs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_
 #define star2_rhs_SZ_RES 1
 #define star2_rhs_SZ_IW 0
 #define star2_rhs_SZ_W 0
-int star2_mass_matrix(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int star2_mass_matrix_checkout(void);
-void star2_mass_matrix_release(int mem);
-void star2_mass_matrix_incref(void);
-void star2_mass_matrix_decref(void);
-casadi_int star2_mass_matrix_n_in(void);
-casadi_int star2_mass_matrix_n_out(void);
-casadi_real star2_mass_matrix_default_in(casadi_int i);
-const char* star2_mass_matrix_name_in(casadi_int i);
-const char* star2_mass_matrix_name_out(casadi_int i);
-const casadi_int* star2_mass_matrix_sparsity_in(casadi_int i);
-const casadi_int* star2_mass_matrix_sparsity_out(casadi_int i);
-int star2_mass_matrix_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int star2_mass_matrix_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define star2_mass_matrix_SZ_ARG 2
-#define star2_mass_matrix_SZ_RES 1
-#define star2_mass_matrix_SZ_IW 0
-#define star2_mass_matrix_SZ_W 0
 int star2_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int star2_kinematics_checkout(void);
 void star2_kinematics_release(int mem);
@@ -92,42 +74,6 @@ int star2_energy_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *
 #define star2_energy_SZ_RES 1
 #define star2_energy_SZ_IW 0
 #define star2_energy_SZ_W 0
-int star2_joint_forces(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int star2_joint_forces_checkout(void);
-void star2_joint_forces_release(int mem);
-void star2_joint_forces_incref(void);
-void star2_joint_forces_decref(void);
-casadi_int star2_joint_forces_n_in(void);
-casadi_int star2_joint_forces_n_out(void);
-casadi_real star2_joint_forces_default_in(casadi_int i);
-const char* star2_joint_forces_name_in(casadi_int i);
-const char* star2_joint_forces_name_out(casadi_int i);
-const casadi_int* star2_joint_forces_sparsity_in(casadi_int i);
-const casadi_int* star2_joint_forces_sparsity_out(casadi_int i);
-int star2_joint_forces_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int star2_joint_forces_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define star2_joint_forces_SZ_ARG 3
-#define star2_joint_forces_SZ_RES 1
-#define star2_joint_forces_SZ_IW 0
-#define star2_joint_forces_SZ_W 0
-int star2_rhs_jvp(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
-int star2_rhs_jvp_checkout(void);
-void star2_rhs_jvp_release(int mem);
-void star2_rhs_jvp_incref(void);
-void star2_rhs_jvp_decref(void);
-casadi_int star2_rhs_jvp_n_in(void);
-casadi_int star2_rhs_jvp_n_out(void);
-casadi_real star2_rhs_jvp_default_in(casadi_int i);
-const char* star2_rhs_jvp_name_in(casadi_int i);
-const char* star2_rhs_jvp_name_out(casadi_int i);
-const casadi_int* star2_rhs_jvp_sparsity_in(casadi_int i);
-const casadi_int* star2_rhs_jvp_sparsity_out(casadi_int i);
-int star2_rhs_jvp_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-int star2_rhs_jvp_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define star2_rhs_jvp_SZ_ARG 5
-#define star2_rhs_jvp_SZ_RES 1
-#define star2_rhs_jvp_SZ_IW 0
-#define star2_rhs_jvp_SZ_W 0
 void star2_casadi_casadi_version(int* major, int* minor, int* patch);
 int star2_casadi_casadi_int_size(void);
 int star2_casadi_casadi_real_size(void);

@@ -15,21 +15,10 @@
 
 /* State derivative xdot = f(x, u, p). */
 int star6_api_rhs(const double *x, const double *u, const double *p, double *xdot);
-/* Reduced mass matrix in (root velocity, body rates), symmetric positive definite. */
-int star6_api_mass_matrix(const double *x, const double *p, double *M);
 /* World positions and velocities of every body's centre of mass. */
 int star6_api_kinematics(const double *x, const double *p, double *positions, double *velocities);
 /* Kinetic and potential energy (potential -sum m g z, north-east-down). */
 int star6_api_energy(const double *x, const double *p, double *energy);
-/* World-frame force on each joint's child body, joints in file order. */
-int star6_api_joint_forces(const double *x, const double *u, const double *p, double *forces);
-/* Directional derivative (d xdot/d x) dx + (d xdot/d u) du (forward mode). */
-int star6_api_rhs_jvp(const double *x, const double *u, const double *p, const double *dx, const double *du, double *dxdot);
-
-/* Jacobians d xdot/d x (NX x NX) and d xdot/d u (NX x NU), column-major, one forward-mode
- * directional derivative per column. */
-int star6_api_rhs_D_x(const double *x, const double *u, const double *p, double *out);
-int star6_api_rhs_D_u(const double *x, const double *u, const double *p, double *out);
 
 /* Fixed-step RK4 from x over `steps` steps of dt with constant u; quaternions renormalised after each step. */
 int star6_api_rk4(const double *x, const double *u, const double *p, double dt,

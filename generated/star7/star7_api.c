@@ -15,14 +15,6 @@ int star7_api_rhs(const double *x, const double *u, const double *p, double *xdo
     return star7_rhs(arg, res, iw, w, 0);
 }
 
-int star7_api_mass_matrix(const double *x, const double *p, double *M) {
-    const casadi_real *arg[2] = { x, p };
-    casadi_real *res[1] = { M };
-    casadi_int iw[1];
-    casadi_real w[379];
-    return star7_mass_matrix(arg, res, iw, w, 0);
-}
-
 int star7_api_kinematics(const double *x, const double *p, double *positions, double *velocities) {
     const casadi_real *arg[2] = { x, p };
     casadi_real *res[2] = { positions, velocities };
@@ -37,43 +29,6 @@ int star7_api_energy(const double *x, const double *p, double *energy) {
     casadi_int iw[1];
     casadi_real w[150];
     return star7_energy(arg, res, iw, w, 0);
-}
-
-int star7_api_joint_forces(const double *x, const double *u, const double *p, double *forces) {
-    const casadi_real *arg[3] = { x, u, p };
-    casadi_real *res[1] = { forces };
-    casadi_int iw[1];
-    casadi_real w[828];
-    return star7_joint_forces(arg, res, iw, w, 0);
-}
-
-int star7_api_rhs_jvp(const double *x, const double *u, const double *p, const double *dx, const double *du, double *dxdot) {
-    const casadi_real *arg[5] = { x, u, p, dx, du };
-    casadi_real *res[1] = { dxdot };
-    casadi_int iw[1];
-    casadi_real w[2145];
-    return star7_rhs_jvp(arg, res, iw, w, 0);
-}
-
-/* Column j of a Jacobian is the directional derivative along unit vector j. */
-static int jacobian(const double *x, const double *u, const double *p, int wrt_x, int n,
-    double *out) {
-    double dx[111] = {0}, du[73] = {0};
-    double *seed = wrt_x ? dx : du;
-    for (int j = 0; j < n; ++j) {
-        seed[j] = 1.0;
-        if (star7_api_rhs_jvp(x, u, p, dx, du, out + (long)j * 111)) return 1;
-        seed[j] = 0.0;
-    }
-    return 0;
-}
-
-int star7_api_rhs_D_x(const double *x, const double *u, const double *p, double *out) {
-    return jacobian(x, u, p, 1, 111, out);
-}
-
-int star7_api_rhs_D_u(const double *x, const double *u, const double *p, double *out) {
-    return jacobian(x, u, p, 0, 73, out);
 }
 
 static const int quaternion_slots[15] = { 3, 7, 11, 15, 19, 23, 27, 31, 35, 39, 43, 47, 51, 55, 59 };

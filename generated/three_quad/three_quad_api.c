@@ -15,14 +15,6 @@ int three_quad_api_rhs(const double *x, const double *u, const double *p, double
     return three_quad_rhs(arg, res, iw, w, 0);
 }
 
-int three_quad_api_mass_matrix(const double *x, const double *p, double *M) {
-    const casadi_real *arg[2] = { x, p };
-    casadi_real *res[1] = { M };
-    casadi_int iw[1];
-    casadi_real w[171];
-    return three_quad_mass_matrix(arg, res, iw, w, 0);
-}
-
 int three_quad_api_kinematics(const double *x, const double *p, double *positions, double *velocities) {
     const casadi_real *arg[2] = { x, p };
     casadi_real *res[2] = { positions, velocities };
@@ -37,43 +29,6 @@ int three_quad_api_energy(const double *x, const double *p, double *energy) {
     casadi_int iw[1];
     casadi_real w[101];
     return three_quad_energy(arg, res, iw, w, 0);
-}
-
-int three_quad_api_joint_forces(const double *x, const double *u, const double *p, double *forces) {
-    const casadi_real *arg[3] = { x, u, p };
-    casadi_real *res[1] = { forces };
-    casadi_int iw[1];
-    casadi_real w[396];
-    return three_quad_joint_forces(arg, res, iw, w, 0);
-}
-
-int three_quad_api_rhs_jvp(const double *x, const double *u, const double *p, const double *dx, const double *du, double *dxdot) {
-    const casadi_real *arg[5] = { x, u, p, dx, du };
-    casadi_real *res[1] = { dxdot };
-    casadi_int iw[1];
-    casadi_real w[988];
-    return three_quad_rhs_jvp(arg, res, iw, w, 0);
-}
-
-/* Column j of a Jacobian is the directional derivative along unit vector j. */
-static int jacobian(const double *x, const double *u, const double *p, int wrt_x, int n,
-    double *out) {
-    double dx[55] = {0}, du[33] = {0};
-    double *seed = wrt_x ? dx : du;
-    for (int j = 0; j < n; ++j) {
-        seed[j] = 1.0;
-        if (three_quad_api_rhs_jvp(x, u, p, dx, du, out + (long)j * 55)) return 1;
-        seed[j] = 0.0;
-    }
-    return 0;
-}
-
-int three_quad_api_rhs_D_x(const double *x, const double *u, const double *p, double *out) {
-    return jacobian(x, u, p, 1, 55, out);
-}
-
-int three_quad_api_rhs_D_u(const double *x, const double *u, const double *p, double *out) {
-    return jacobian(x, u, p, 0, 33, out);
 }
 
 static const int quaternion_slots[7] = { 3, 7, 11, 15, 19, 23, 27 };

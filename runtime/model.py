@@ -279,7 +279,7 @@ def _casadi_functions(spec_json: str) -> dict[str, Any]:
     return casadi_functions(make_layout(formation), dense_jacobians=True)
 
 
-_DP = ctypes.POINTER(ctypes.c_double)
+_DP = ctypes.c_void_p  # arrays are passed as raw addresses: data_as() costs microseconds
 
 
 class _CModel:
@@ -302,12 +302,16 @@ class _CModel:
                           "kinematics": [3 * nb, 3 * nb], "energy": [2],
                           "joint_forces": [3 * nj]}
         self.fn = {k: getattr(self.lib, f"{n}_api_{k}") for k in ("rhs", "kinematics", "energy")}
+        self.rhs_fn = self.fn["rhs"]
+        self.rhs_fn.argtypes = [_DP] * 4
+        self.buffers = tuple(np.empty(n) for n in (L.nx, L.nu, L.np, L.nx))
+        self.addresses = tuple(b.ctypes.data for b in self.buffers)
         self.rk4_fn = getattr(self.lib, f"{n}_api_rk4")
         self.rk4_fn.argtypes = [_DP, _DP, _DP, ctypes.c_double, ctypes.c_int, _DP]
 
     @staticmethod
-    def _ptr(a: np.ndarray) -> Any:
-        return a.ctypes.data_as(_DP)
+    def _ptr(a: np.ndarray) -> ctypes.c_void_p:
+        return ctypes.c_void_p(a.ctypes.data)  # typed: a bare int would pass as a C int
 
     def _vec(self, a: np.ndarray, n: int, what: str) -> np.ndarray:
         a = np.ascontiguousarray(a, dtype=float)
@@ -336,17 +340,32 @@ class _CModel:
         return outs
 
     def rhs(self, x: np.ndarray, u: np.ndarray, p: np.ndarray) -> np.ndarray:
-        return self.call("rhs", x, u, p)[0]
+        # The hot path of solve_ivp: copy into fixed buffers whose addresses are cached
+        # (reading ndarray.ctypes.data costs more than the model itself).
+        bx, bu, bp, bout = self.buffers
+        try:
+            bx[:], bu[:], bp[:] = x, u, p
+        except ValueError:
+            for a, k in ((x, "x"), (u, "u"), (p, "p")):
+                self._vec(a, self.sizes[k], k)
+            raise
+        if self.rhs_fn(*self.addresses):
+            raise RuntimeError(f"{self.model.name}_api_rhs failed")
+        return bout.copy()
 
     def rk4(self, x: np.ndarray, u: np.ndarray, p: np.ndarray, dt: float,
             steps: int) -> np.ndarray:
-        x = self._vec(x, self.sizes["x"], "x")
-        u = self._vec(u, self.sizes["u"], "u")
-        p = self._vec(p, self.sizes["p"], "p")
-        out = np.empty_like(x)
-        if self.rk4_fn(self._ptr(x), self._ptr(u), self._ptr(p), dt, steps, self._ptr(out)):
+        bx, bu, bp, bout = self.buffers
+        try:
+            bx[:], bu[:], bp[:] = x, u, p
+        except ValueError:
+            for a, k in ((x, "x"), (u, "u"), (p, "p")):
+                self._vec(a, self.sizes[k], k)
+            raise
+        ax, au, ap, aout = self.addresses
+        if self.rk4_fn(ax, au, ap, dt, steps, aout):
             raise RuntimeError(f"{self.model.name}_api_rk4 failed")
-        return out
+        return bout.copy()
 
     def jacobians(self, x: np.ndarray, u: np.ndarray, p: np.ndarray):
         L, n = self.model.layout, self.model.name

@@ -1,0 +1,264 @@
+"""``report.md`` of a flight: the scenario, the figures and our numbers beside the paper's.
+
+The paper (section V) reports bounds and qualitative statements, not tables; they are quoted
+here as :data:`PAPER` and put next to the measured values. Only scenarios with
+``paper = "V.A"`` or ``"V.B"`` get the comparison table.
+"""
+
+from __future__ import annotations
+
+import os
+import tempfile
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import numpy as np
+
+if TYPE_CHECKING:
+    from runtime.closed_loop import FlightResult
+
+# The paper's reported results (section V and NOTES.md), as printed.
+PAPER = {
+    "V.A": {
+        "title": "two quadrotors, follower at (0, 1, 0) from the leader",
+        "bounds_m": {"x": 0.5, "y": 0.05, "z": 0.02},
+        "load": "swings, rocks and yaws, most at the start (the sudden jerk); no numbers given",
+        "saturation": "none",
+    },
+    "V.B": {
+        "title": "three quadrotors, followers at (-0.5, -0.5, 0) and (-0.5, 0.5, 0)",
+        "errors": {"x": "small along-track error, quickly recovered",
+                   "y": "small", "z": "small"},
+        "load": {"swing": "jumps to about 80 deg during the climb, returns to zero",
+                 "rock": "almost zero", "heading": "almost zero"},
+        "saturation": "none",
+    },
+}
+
+
+def _fmt(v: float, digits: int = 3) -> str:
+    if v == 0:
+        return "0"
+    if abs(v) >= 1e-3:
+        return f"{v:.{digits}f}"
+    return f"{v:.2e}"
+
+
+def describe_profile(rows: list[list[float]]) -> list[str]:
+    """Plain-language segments of a leader profile (knot rows ``[t, vx, vy, vz, psi_deg]``)."""
+    names = ("vx", "vy", "vz", "psi")
+    units = ("m/s", "m/s", "m/s", "deg")
+    lines = []
+    for a, b in zip(rows[:-1], rows[1:], strict=True):
+        changes = [f"{n} {_fmt(a[i + 1], 2)} -> {_fmt(b[i + 1], 2)} {u}"
+                   for i, (n, u) in enumerate(zip(names, units, strict=True))
+                   if b[i + 1] != a[i + 1]]
+        if not changes:
+            continue
+        when = (f"t = {a[0]:g} s: step" if b[0] == a[0]
+                else f"t = {a[0]:g}-{b[0]:g} s: ramp")
+        lines.append(f"{when} {', '.join(changes)}")
+    return lines
+
+
+def _scenario_table(result: FlightResult) -> list[str]:
+    s, S = result.scenario, result.summary
+    gain = s.guidance.gain
+    diag = np.allclose(gain, np.diag(np.diag(gain)))
+    gtxt = (f"diag({', '.join(_fmt(v, 2) for v in np.diag(gain))}) 1/s" if diag
+            else f"{np.round(gain, 3).tolist()}")
+    rows = [
+        ("topology", f"`{s.topology}` (leader `{result.leader}`"
+         + (f", follower{'s' if len(result.followers) > 1 else ''} "
+            f"{', '.join(f'`{f}`' for f in result.followers)})" if result.followers else ")")),
+        ("controller", f"{s.controller.upper()}"
+         + (" per quadrotor + Lyapunov guidance (eq. 28-32)" if s.controller == "lqt" else "")),
+        ("duration", f"{s.duration:g} s"),
+        ("control rate", f"{s.control_rate:g} Hz, zero-order hold"),
+        ("plant", f"RK4, step {s.plant_dt:g} s ({s.substeps} per control period), "
+                  f"{S['backend']} backend"),
+        ("output rate", f"{s.output_rate:g} Hz"),
+        ("guidance gain Q^-1 R", gtxt),
+        ("rotor limits", f"{s.rotors.min_rpm:g}-{s.rotors.max_rpm:.0f} rpm"),
+        ("initial state", f"level hover, cables vertical, load at {list(s.load_position)} m "
+                          "(NED)"),
+    ]
+    for f in result.followers:
+        rows.append((f"offset of {f}", f"{np.round(result.offsets[f], 4).tolist()} m "
+                     "(NED, from the leader)"))
+    for q in result.quads:
+        rows.append((f"trim thrust {q.name}", f"{q.trim:.4f} N "
+                     f"({S['rotors'][q.name]['hover_rpm']:.0f} rpm per rotor)"))
+    out = ["| setting | value |", "|---|---|"]
+    out += [f"| {k} | {v} |" for k, v in rows]
+    return out
+
+
+def _check(ok: bool) -> str:
+    return "yes" if ok else "**no**"
+
+
+def _comparison(result: FlightResult) -> list[str]:
+    s, S = result.scenario, result.summary
+    if s.paper is None:
+        return []
+    paper = PAPER[s.paper]
+    fe = S["formation_error_m"]
+    sat = S["saturated"]
+    load = S["load_peak_deg"]
+    out = [f"## Our numbers beside the paper's (section {s.paper}: {paper['title']})", "",
+           "| quantity | this run | paper | within? |", "|---|---|---|---|"]
+    if s.paper == "V.A":
+        for f in result.followers:
+            for ax in ("x", "y", "z"):
+                v, bound = fe[f]["max_abs"][ax], paper["bounds_m"][ax]
+                out.append(f"| max \\|d{ax}\\| of {f} | {_fmt(v, 4)} m | < {bound:g} m | "
+                           f"{_check(v < bound)} |")
+        out.append(f"| load swing / rock / heading peak | {load['swing']:.1f} / "
+                   f"{load['rock']:.1f} / {load['heading']:.1f} deg | {paper['load']} | - |")
+    else:
+        for f in result.followers:
+            for ax in ("x", "y", "z"):
+                v = fe[f]["max_abs"][ax]
+                fin = fe[f]["final"][ax]
+                out.append(f"| max \\|d{ax}\\| of {f} (final) | {_fmt(v, 4)} m "
+                           f"({_fmt(fin, 4)} m) | {paper['errors'][ax]} | - |")
+        for k in ("swing", "rock", "heading"):
+            out.append(f"| load {k} peak | {load[k]:.2f} deg | {paper['load'][k]} | - |")
+    tilt = max(S["cable_tilt_peak_deg"].values())
+    out.append(f"| largest cable tilt from vertical (another reading of \"swing\") | "
+               f"{tilt:.1f} deg | not given | - |")
+    ours = f"yes, {S['saturated_s']:.2f} s" if sat else "none"
+    out.append(f"| rotor saturation | {ours} | {paper['saturation']} | {_check(not sat)} |")
+    peak = max(max(r["peak_rpm"]) for r in S["rotors"].values())
+    out.append(f"| peak rotor speed | {peak:.0f} rpm (limit {s.rotors.max_rpm:.0f}) | "
+               "not given | - |")
+    return out + [""]
+
+
+def _metrics(result: FlightResult) -> list[str]:
+    S = result.summary
+    out = ["## Metrics", "", "| metric | value |", "|---|---|"]
+    for f, e in S["formation_error_m"].items():
+        m = e["max_abs"]
+        out.append(f"| formation error of {f}, max \\|dx\\|, \\|dy\\|, \\|dz\\|, \\|dpsi\\| | "
+                   f"{_fmt(m['x'], 4)} m, {_fmt(m['y'], 4)} m, {_fmt(m['z'], 4)} m, "
+                   f"{m['psi_deg']:.2f} deg |")
+        r = e["rms"]
+        out.append(f"| formation error of {f}, RMS | {_fmt(r['x'], 4)} m, {_fmt(r['y'], 4)} m, "
+                   f"{_fmt(r['z'], 4)} m, {r['psi_deg']:.2f} deg |")
+    v = S["leader_velocity_rms_error_mps"]
+    out.append(f"| leader velocity RMS error vx, vy, vz | {_fmt(v['vx'], 4)}, {_fmt(v['vy'], 4)}, "
+               f"{_fmt(v['vz'], 4)} m/s |")
+    out.append(f"| leader heading RMS error | {S['leader_heading_rms_error_deg']:.2f} deg |")
+    ld = S["load_peak_deg"]
+    out.append(f"| load peak swing, rock, heading | {ld['swing']:.2f}, {ld['rock']:.2f}, "
+               f"{ld['heading']:.2f} deg |")
+    tilts = ", ".join(f"{b} {v:.1f}" for b, v in S["cable_tilt_peak_deg"].items())
+    out.append(f"| peak cable tilt | {tilts} deg |")
+    for q, r in S["rotors"].items():
+        out.append(f"| {q} peak rotor speeds | {', '.join(f'{x:.0f}' for x in r['peak_rpm'])}"
+                   " rpm |")
+        out.append(f"| {q} time saturated per rotor | "
+                   f"{', '.join(f'{x:.2f}' for x in r['saturated_s'])} s |")
+    out.append(f"| largest joint residual | {S['max_joint_residual_m']:.1e} m |")
+    out.append(f"| wall time of the control loop ({S.get('loop', 'python')}) | "
+               f"{S['wall_time_s']:.3f} s ({S['real_time_factor']:.0f}x real time) |")
+    return out + [""]
+
+
+DEFINITIONS = """## Definitions
+
+- **Formation error** of a follower (eq. 29): `dx, dy, dz` are the leader's position plus the
+  offset (a, b, c) minus the follower's position (NED world frame, centres of mass); `dpsi` is
+  the leader's heading minus the follower's, wrapped to (-180, 180] deg. Maxima are taken over
+  every control step.
+- **Load angles**: ZYX Euler angles of the load body relative to the NED world frame:
+  **rock** = roll phi (about the load's x axis), **swing** = pitch theta (about its y axis),
+  **heading** = yaw psi. **Cable tilt**: angle between a cable and the vertical. In the
+  two-quadrotor chain the load's CoM lies on the line through its two attach points, so its
+  pitch about that line is free and barely excited; the pendulum motion shows in the cable
+  tilt and the rock angle.
+- **Saturation**: a rotor is saturated at a control step when the thrust the controller asks
+  of it is outside the thrusts its speed limits allow; the applied thrust is then clipped.
+- **Leader velocity error**: measured world velocity of the leader's centre of mass minus the
+  reference, RMS over the flight.
+"""
+
+
+def render(result: FlightResult, pictures: list[str], gif: str | None) -> str:
+    """Markdown text of the report."""
+    s, S = result.scenario, result.summary
+    lines = [f"# Flight report: {s.name}", ""]
+    if s.description:
+        lines += [s.description, ""]
+    src = s.source if s.source.endswith(".toml") else s.name
+    lines += [f"Reproduce with `slungload simulate {src} --out DIR`.", ""]
+    lines += ["## Scenario", ""] + _scenario_table(result) + [""]
+    lines += ["### Leader reference profile", "",
+              "Piecewise linear in time (world frame NED, vz < 0 climbs)."
+              + (" The paper's Figure 3 is lost; this profile is our design: it starts "
+                 "abruptly enough to swing the load, climbs, moves along all three axes and "
+                 "turns." if s.paper else ""), ""]
+    lines += [f"- {d}" for d in describe_profile(S["leader_profile"])] + [""]
+    lines += _comparison(result)
+    lines += _metrics(result)
+    if gif:
+        lines += ["## Animation", "", f"![flight animation]({gif})", ""]
+    if pictures:
+        lines += ["## Figures", ""]
+        for p in pictures:
+            lines += [f"![{Path(p).stem.replace('_', ' ')}]({p})", ""]
+    lines += [DEFINITIONS]
+    return "\n".join(lines).rstrip() + "\n"
+
+
+def write_report(result: FlightResult, path: Path, pictures: list[str],
+                 gif: str | None) -> Path:
+    """Write ``report.md`` atomically.
+
+    Parameters
+    ----------
+    result : FlightResult
+        The flight (its ``summary`` must be filled in).
+    path : pathlib.Path
+        Output file.
+    pictures : list of str
+        PNG file names (relative to the report's folder), in display order.
+    gif : str or None
+        Animation file name, if one was made.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    """
+    text = render(result, pictures, gif)
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+        os.replace(tmp, path)
+    except BaseException:
+        os.unlink(tmp)
+        raise
+    return path
+
+
+def summary_rows(summary: dict[str, Any]) -> list[tuple[str, str]]:
+    """A few headline numbers of a summary, for a terminal printout."""
+    rows = []
+    for f, e in summary["formation_error_m"].items():
+        m = e["max_abs"]
+        rows.append((f"max formation error {f}",
+                     f"x {m['x']:.3f} m, y {m['y']:.3f} m, z {m['z']:.3f} m"))
+    ld = summary["load_peak_deg"]
+    rows.append(("load peak swing/rock/heading",
+                 f"{ld['swing']:.1f}/{ld['rock']:.1f}/{ld['heading']:.1f} deg"))
+    rows.append(("saturated", f"{summary['saturated']} ({summary['saturated_s']:.2f} s)"))
+    rows.append(("wall time", f"{summary['wall_time_s']:.3f} s "
+                 f"({summary['real_time_factor']:.0f}x real time)"))
+    return rows

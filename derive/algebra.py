@@ -168,16 +168,46 @@ class SympyBackend:
         """Bind each entry of a matrix."""
         return [[self.let(f"{name}{i}{j}", e) for j, e in enumerate(r)] for i, r in enumerate(m)]
 
+    def subroutine(self, key: str, builder: Any, args: list[Any]) -> list[Any]:
+        """Inline: the straight-line program names its intermediates instead."""
+        return builder(args)
+
 
 class CasadiBackend:
     """CasADi SX scalars; the expression graph already shares subexpressions."""
 
     name = "casadi"
 
-    def __init__(self) -> None:
+    def __init__(self, prefix: str = "model", inline: bool = False) -> None:
         import casadi
 
         self.ca = casadi
+        self.prefix = prefix
+        self.inline = inline
+        self._subs: dict[tuple[str, tuple[bool, ...]], Any] = {}
+
+    def subroutine(self, key: str, builder: Any, args: list[Any]) -> list[Any]:
+        """Call ``builder`` as a CasADi function emitted once per shape and never inlined.
+
+        The shape is ``key`` plus which arguments are structural zeros (a cable's attach
+        points lie on its axis), so zeros still fold away inside the subroutine.  Code for a
+        star of N branches then stays the size of one branch plus the root: it fits the
+        instruction cache, and the cost of a step grows linearly with N.
+        """
+        if self.inline:
+            return builder(args)
+        ca = self.ca
+        mask = tuple(not _structural_zero(a) for a in args)
+        f = self._subs.get((key, mask))
+        if f is None:
+            sym = ca.SX.sym("a", sum(mask))
+            it = iter(range(sum(mask)))
+            out = builder([sym[next(it)] if m else 0 for m in mask])
+            f = ca.Function(f"{self.prefix}_{key}_{len(self._subs)}", [sym],
+                            [ca.vertcat(*out)], {"never_inline": True, "cse": True})
+            self._subs[(key, mask)] = f
+        res = f(ca.vertcat(*[a for a, m in zip(args, mask, strict=True) if m]))
+        return [res[i] for i in range(res.shape[0])]
 
     def symbols(self, names: Sequence[str]) -> list[Any]:
         """One SX symbol per slot name."""
@@ -202,11 +232,18 @@ class FloatBackend(CasadiBackend):
     name = "float"
 
     def __init__(self) -> None:
-        pass
+        self.inline = True
 
     def symbols(self, names: Sequence[str]) -> list[Any]:
         """Floats have no symbols."""
         raise TypeError("the float backend evaluates given numbers; it makes no symbols")
+
+
+def _structural_zero(e: Any) -> bool:
+    """True for an exact 0 (a Python number or a CasADi constant zero)."""
+    if isinstance(e, int | float):
+        return e == 0
+    return bool(e.is_zero())
 
 
 def ldl_solve(be: Any, name: str, a: Mat, rhs: Sequence[Vec]) -> list[Vec]:

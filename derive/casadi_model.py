@@ -12,15 +12,17 @@ from derive.functions import FUNCTIONS
 from derive.topology import Layout
 
 
-def casadi_functions(layout: Layout, dense_jacobians: bool = False) -> dict[str, ca.Function]:
+def casadi_functions(layout: Layout, dense_jacobians: bool = False,
+                     inline: bool = False) -> dict[str, ca.Function]:
     """Build every model function and the rhs directional derivative as CasADi functions.
 
     With ``dense_jacobians``, also ``rhs_D_x`` and ``rhs_D_u`` (for in-process use: their
-    size grows like nx times the right-hand side, too big to generate as C).
+    size grows like nx times the right-hand side, too big to generate as C).  With ``inline``,
+    the per-body subroutines are expanded in place (for counting operations).
 
     Function names carry the topology prefix (``two_quad_rhs``), which becomes the C symbol.
     """
-    be = al.CasadiBackend()
+    be = al.CasadiBackend(prefix=layout.name, inline=inline)
     x = ca.SX.sym("x", layout.nx)
     u = ca.SX.sym("u", layout.nu)
     p = ca.SX.sym("p", layout.np)
@@ -69,5 +71,8 @@ def generate_c(layout: Layout, functions: dict[str, ca.Function], folder: Path,
 
 
 def op_count(f: ca.Function) -> int:
-    """Number of elementary operations in a function's algorithm (after CSE)."""
+    """Number of elementary operations in a function's algorithm (after CSE).
+
+    A call to a subroutine counts as one: count on :func:`casadi_functions` with ``inline``.
+    """
     return int(f.n_instructions() - f.nnz_in() - f.nnz_out())

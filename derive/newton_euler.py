@@ -166,6 +166,11 @@ def _wxw(w: list[Any], r: list[Any]) -> list[Any]:
 def tree_dynamics(s: System) -> tuple[list[Any], dict[int, list[Any]]]:
     """State derivative by elimination along the tree, and the joint reaction forces.
 
+    Each body's condensation and each joint's back-substitution is a subroutine of the backend
+    (:meth:`derive.algebra.CasadiBackend.subroutine`): CasADi emits it once per shape and calls
+    it for every body of that shape, so a star of eight quadrotors runs the code of one
+    cable-quadrotor branch eight times instead of eight copies of it.
+
     Returns
     -------
     xdot : list
@@ -180,44 +185,20 @@ def tree_dynamics(s: System) -> tuple[list[Any], dict[int, list[Any]]]:
         b = s.bodies[name]
         edge = layout.parent_edge(name)
         rho = b.points[edge.child_point] if edge else [0, 0, 0]
-        Ct = al.transpose(b.C)
-        # Body-frame totals: Newton f_parent = Ks s + Kw wdot + f0, Euler H wdot = -Kw^T s + h.
-        Ks = al.mscale(b.mass, al.eye(3))
-        Kw = al.mscale(b.mass, al.skew(rho))
-        f0 = al.sub(al.scale(-b.mass, _wxw(b.w, rho)), al.matvec(Ct, b.force))
-        H = al.msub(b.inertia, al.mscale(b.mass, al.matmul(al.skew(rho), al.skew(rho))))
-        h = al.sub(b.torque, al.cross(b.w, al.matvec(b.inertia, b.w)))
-        h = al.add(h, al.cross(rho, f0))
-        for child in layout.child_edges(name):
+        children = layout.child_edges(name)
+        args = [*_flat(b.C), *b.w, b.mass, *_flat(b.inertia), *rho, *b.force, *b.torque]
+        for child in children:
             c = branches[child.child]
-            rc = b.points[child.parent_point]
-            d = al.sub(rc, rho)  # from this body's parent joint to the child's joint
-            Kc = be.let_mat(f"Kb_{child.child}_", al.matmul(Ct, al.matmul(c.K, b.C)))
-            # Child joint acceleration (body frame) = s - d x wdot + w x (w x d).
-            ec = al.add(al.matvec(Kc, _wxw(b.w, d)), al.matvec(Ct, c.k))
-            Kcd = al.matmul(Kc, al.skew(d))
-            Ks = al.madd(Ks, Kc)
-            Kw = al.msub(Kw, Kcd)
-            f0 = al.add(f0, ec)
-            H = al.msub(H, al.matmul(al.skew(d), Kcd))
-            # Euler gains rho x ec through f_parent and loses rc x ec: net -d x ec.
-            h = al.sub(h, al.cross(d, ec))
-        Ks, Kw = be.let_mat(f"Ks_{name}_", Ks), be.let_mat(f"Kw_{name}_", Kw)
-        f0, H, h = be.let_vec(f"f0_{name}_", f0), be.let_mat(f"H_{name}_", H), be.let_vec(
-            f"h_{name}_", h)
+            args += [*b.points[child.parent_point], *_flat(c.K), *c.k]
+        n = len(children)
         if edge is None:
-            root = _solve_root(be, name, Ks, Kw, f0, H, h)
+            out = be.subroutine(f"root{n}", lambda a, n=n, name=name: _condense(
+                be, name, a, n, root=True), args)
+            root = (out[:3], out[3:6])
             break
-        # H wdot = -Kw^T s + h  =>  wdot = P s + p_vec;  f = (Ks + Kw P) s + (Kw p_vec + f0).
-        # The columns of -Kw^T are the rows of -Kw.
-        cols = al.ldl_solve(be, f"H_{name}", H, [al.scale(-1, row) for row in Kw] + [h])
-        P = al.transpose(cols[:3])
-        p_vec = cols[3]
-        K_body = al.madd(Ks, al.matmul(Kw, P))
-        k_body = al.add(al.matvec(Kw, p_vec), f0)
-        K_world = be.let_mat(f"K_{name}_", al.matmul(b.C, al.matmul(K_body, Ct)))
-        k_world = be.let_vec(f"k_{name}_", al.matvec(b.C, k_body))
-        branches[name] = _Branch(K_world, k_world, P, p_vec)
+        out = be.subroutine(f"condense{n}", lambda a, n=n, name=name: _condense(
+            be, name, a, n, root=False), args)
+        branches[name] = _Branch(_mat(out[:9]), out[9:12], _mat(out[12:21]), out[21:24])
 
     # Root outwards: accelerations of every body, and the joint forces.
     s_root, wdot_root = root
@@ -226,16 +207,13 @@ def tree_dynamics(s: System) -> tuple[list[Any], dict[int, list[Any]]]:
     forces: dict[int, list[Any]] = {}
     for edge in layout.edges:
         parent, child = s.bodies[edge.parent], s.bodies[edge.child]
-        rp, rc = parent.points[edge.parent_point], child.points[edge.child_point]
-        a_joint = al.add(acc[edge.parent], al.matvec(parent.C, al.add(
-            al.cross(wdot[edge.parent], rp), _wxw(parent.w, rp))))
-        a_joint = be.let_vec(f"aj_{edge.child}_", a_joint)
         br = branches[edge.child]
-        sc = al.matvec(al.transpose(child.C), a_joint)
-        wdot[edge.child] = be.let_vec(f"wdot_{edge.child}_", al.add(al.matvec(br.P, sc), br.p_vec))
-        acc[edge.child] = be.let_vec(f"a_{edge.child}_", al.sub(a_joint, al.matvec(child.C, al.add(
-            al.cross(wdot[edge.child], rc), _wxw(child.w, rc)))))
-        forces[edge.joint] = al.add(al.matvec(br.K, a_joint), br.k)
+        args = [*acc[edge.parent], *_flat(parent.C), *wdot[edge.parent], *parent.w,
+                *parent.points[edge.parent_point], *_flat(child.C), *child.w,
+                *child.points[edge.child_point], *_flat(br.P), *br.p_vec, *_flat(br.K), *br.k]
+        out = be.subroutine("propagate", lambda a, name=edge.child: _propagate(be, name, a),
+                            args)
+        wdot[edge.child], acc[edge.child], forces[edge.joint] = out[:3], out[3:6], out[6:9]
 
     xdot = list(s.root_velocity)
     for name in layout.bodies:
@@ -245,6 +223,83 @@ def tree_dynamics(s: System) -> tuple[list[Any], dict[int, list[Any]]]:
     for name in layout.bodies:
         xdot += wdot[name]
     return xdot, forces
+
+
+def _flat(m: list[list[Any]]) -> list[Any]:
+    return [e for row in m for e in row]
+
+
+def _mat(v: list[Any]) -> list[list[Any]]:
+    return [list(v[0:3]), list(v[3:6]), list(v[6:9])]
+
+
+def _condense(be: Any, name: str, a: list[Any], n_children: int, root: bool) -> list[Any]:
+    """Condense one body and its already condensed children onto the joint it hangs from.
+
+    ``a`` packs C (9), w, mass, inertia (9), rho (the parent joint, body frame), the applied
+    force (world) and torque (body), then per child its attach point and K (9), k.  Returns
+    K, k (world) and P, p_vec of :class:`_Branch`, or for the root the root's body-frame
+    acceleration and angular acceleration.
+    """
+    C, w, mass, inertia = _mat(a[0:9]), a[9:12], a[12], _mat(a[13:22])
+    rho, force, torque = a[22:25], a[25:28], a[28:31]
+    Ct = al.transpose(C)
+    # Body-frame totals: Newton f_parent = Ks s + Kw wdot + f0, Euler H wdot = -Kw^T s + h.
+    Ks = al.mscale(mass, al.eye(3))
+    Kw = al.mscale(mass, al.skew(rho))
+    f0 = al.sub(al.scale(-mass, _wxw(w, rho)), al.matvec(Ct, force))
+    H = al.msub(inertia, al.mscale(mass, al.matmul(al.skew(rho), al.skew(rho))))
+    h = al.sub(torque, al.cross(w, al.matvec(inertia, w)))
+    h = al.add(h, al.cross(rho, f0))
+    for i in range(n_children):
+        o = 31 + 15 * i
+        rc, cK, ck = a[o:o + 3], _mat(a[o + 3:o + 12]), a[o + 12:o + 15]
+        d = al.sub(rc, rho)  # from this body's parent joint to the child's joint
+        Kc = be.let_mat(f"Kb_{name}_{i}_", al.matmul(Ct, al.matmul(cK, C)))
+        # Child joint acceleration (body frame) = s - d x wdot + w x (w x d).
+        ec = al.add(al.matvec(Kc, _wxw(w, d)), al.matvec(Ct, ck))
+        Kcd = al.matmul(Kc, al.skew(d))
+        Ks = al.madd(Ks, Kc)
+        Kw = al.msub(Kw, Kcd)
+        f0 = al.add(f0, ec)
+        H = al.msub(H, al.matmul(al.skew(d), Kcd))
+        # Euler gains rho x ec through f_parent and loses rc x ec: net -d x ec.
+        h = al.sub(h, al.cross(d, ec))
+    Ks, Kw = be.let_mat(f"Ks_{name}_", Ks), be.let_mat(f"Kw_{name}_", Kw)
+    f0, H, h = be.let_vec(f"f0_{name}_", f0), be.let_mat(f"H_{name}_", H), be.let_vec(
+        f"h_{name}_", h)
+    if root:
+        s_root, wdot_root = _solve_root(be, name, Ks, Kw, f0, H, h)
+        return [*s_root, *wdot_root]
+    # H wdot = -Kw^T s + h  =>  wdot = P s + p_vec;  f = (Ks + Kw P) s + (Kw p_vec + f0).
+    # The columns of -Kw^T are the rows of -Kw.
+    cols = al.ldl_solve(be, f"H_{name}", H, [al.scale(-1, row) for row in Kw] + [h])
+    P = al.transpose(cols[:3])
+    p_vec = cols[3]
+    K_body = al.madd(Ks, al.matmul(Kw, P))
+    k_body = al.add(al.matvec(Kw, p_vec), f0)
+    K_world = be.let_mat(f"K_{name}_", al.matmul(C, al.matmul(K_body, Ct)))
+    k_world = be.let_vec(f"k_{name}_", al.matvec(C, k_body))
+    return [*_flat(K_world), *k_world, *_flat(P), *p_vec]
+
+
+def _propagate(be: Any, name: str, a: list[Any]) -> list[Any]:
+    """Back-substitute one joint: the child's angular and linear acceleration, the joint force.
+
+    ``a`` packs the parent's acceleration, C, w_dot, w and attach point, then the child's C,
+    w and attach point, and the child's branch P, p_vec, K, k.
+    """
+    acc_p, C_p, wdot_p, w_p, rp = a[0:3], _mat(a[3:12]), a[12:15], a[15:18], a[18:21]
+    C_c, w_c, rc = _mat(a[21:30]), a[30:33], a[33:36]
+    P, p_vec, K, k = _mat(a[36:45]), a[45:48], _mat(a[48:57]), a[57:60]
+    a_joint = be.let_vec(f"aj_{name}_", al.add(acc_p, al.matvec(C_p, al.add(
+        al.cross(wdot_p, rp), _wxw(w_p, rp)))))
+    sc = al.matvec(al.transpose(C_c), a_joint)
+    wdot = be.let_vec(f"wdot_{name}_", al.add(al.matvec(P, sc), p_vec))
+    acc = be.let_vec(f"a_{name}_", al.sub(a_joint, al.matvec(C_c, al.add(
+        al.cross(wdot, rc), _wxw(w_c, rc)))))
+    force = al.add(al.matvec(K, a_joint), k)
+    return [*wdot, *acc, *force]
 
 
 def _solve_root(be: Any, name: str, Ks: Any, Kw: Any, f0: Any, H: Any, h: Any):

@@ -58,8 +58,10 @@ def generate_files(formation: Formation) -> tuple[dict[str, str], dict[str, floa
     t0 = time.perf_counter()
     functions = casadi_model.casadi_functions(layout)
     timings["casadi"] = time.perf_counter() - t0
+    # Counted on the inlined graph: in the generated C a subroutine call stands for its body.
     op_counts: dict[str, dict[str, int]] = {
-        name: {"casadi": casadi_model.op_count(f)} for name, f in functions.items()}
+        name: {"casadi": casadi_model.op_count(f)}
+        for name, f in casadi_model.casadi_functions(layout, inline=True).items()}
     for name, prog in programs.items():
         op_counts[name]["python"] = prog.op_count()
 

@@ -14,18 +14,18 @@ int star2_api_mass_matrix(const double *x, const double *p, double *M) {
 }
 
 int star2_api_joint_forces(const double *x, const double *u, const double *p, double *forces) {
-    const casadi_real *arg[3] = { x, u, p };
-    casadi_real *res[1] = { forces };
+    const casadi_real *arg[4] = { x, u, p };
+    casadi_real *res[2] = { forces };
     casadi_int iw[1];
-    casadi_real w[288];
+    casadi_real w[356];
     return star2_joint_forces(arg, res, iw, w, 0);
 }
 
 int star2_api_rhs_jvp(const double *x, const double *u, const double *p, const double *dx, const double *du, double *dxdot) {
-    const casadi_real *arg[5] = { x, u, p, dx, du };
-    casadi_real *res[1] = { dxdot };
+    const casadi_real *arg[8] = { x, u, p, dx, du };
+    casadi_real *res[2] = { dxdot };
     casadi_int iw[1];
-    casadi_real w[702];
+    casadi_real w[763];
     return star2_rhs_jvp(arg, res, iw, w, 0);
 }
 

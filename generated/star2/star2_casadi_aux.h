@@ -52,10 +52,10 @@ const casadi_int* star2_joint_forces_sparsity_in(casadi_int i);
 const casadi_int* star2_joint_forces_sparsity_out(casadi_int i);
 int star2_joint_forces_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int star2_joint_forces_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define star2_joint_forces_SZ_ARG 3
-#define star2_joint_forces_SZ_RES 1
+#define star2_joint_forces_SZ_ARG 4
+#define star2_joint_forces_SZ_RES 2
 #define star2_joint_forces_SZ_IW 0
-#define star2_joint_forces_SZ_W 0
+#define star2_joint_forces_SZ_W 165
 int star2_rhs_jvp(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int star2_rhs_jvp_checkout(void);
 void star2_rhs_jvp_release(int mem);
@@ -70,10 +70,10 @@ const casadi_int* star2_rhs_jvp_sparsity_in(casadi_int i);
 const casadi_int* star2_rhs_jvp_sparsity_out(casadi_int i);
 int star2_rhs_jvp_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int star2_rhs_jvp_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define star2_rhs_jvp_SZ_ARG 5
-#define star2_rhs_jvp_SZ_RES 1
+#define star2_rhs_jvp_SZ_ARG 8
+#define star2_rhs_jvp_SZ_RES 2
 #define star2_rhs_jvp_SZ_IW 0
-#define star2_rhs_jvp_SZ_W 0
+#define star2_rhs_jvp_SZ_W 385
 void star2_casadi_aux_casadi_version(int* major, int* minor, int* patch);
 int star2_casadi_aux_casadi_int_size(void);
 int star2_casadi_aux_casadi_real_size(void);

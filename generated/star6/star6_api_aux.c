@@ -14,18 +14,18 @@ int star6_api_mass_matrix(const double *x, const double *p, double *M) {
 }
 
 int star6_api_joint_forces(const double *x, const double *u, const double *p, double *forces) {
-    const casadi_real *arg[3] = { x, u, p };
-    casadi_real *res[1] = { forces };
+    const casadi_real *arg[4] = { x, u, p };
+    casadi_real *res[2] = { forces };
     casadi_int iw[1];
-    casadi_real w[720];
+    casadi_real w[838];
     return star6_joint_forces(arg, res, iw, w, 0);
 }
 
 int star6_api_rhs_jvp(const double *x, const double *u, const double *p, const double *dx, const double *du, double *dxdot) {
-    const casadi_real *arg[5] = { x, u, p, dx, du };
-    casadi_real *res[1] = { dxdot };
+    const casadi_real *arg[8] = { x, u, p, dx, du };
+    casadi_real *res[2] = { dxdot };
     casadi_int iw[1];
-    casadi_real w[1853];
+    casadi_real w[1817];
     return star6_rhs_jvp(arg, res, iw, w, 0);
 }
 

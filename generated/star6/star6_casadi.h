@@ -34,10 +34,10 @@ const casadi_int* star6_rhs_sparsity_in(casadi_int i);
 const casadi_int* star6_rhs_sparsity_out(casadi_int i);
 int star6_rhs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int star6_rhs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define star6_rhs_SZ_ARG 3
-#define star6_rhs_SZ_RES 1
+#define star6_rhs_SZ_ARG 4
+#define star6_rhs_SZ_RES 2
 #define star6_rhs_SZ_IW 0
-#define star6_rhs_SZ_W 0
+#define star6_rhs_SZ_W 314
 int star6_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int star6_kinematics_checkout(void);
 void star6_kinematics_release(int mem);

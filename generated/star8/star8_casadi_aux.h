@@ -52,10 +52,10 @@ const casadi_int* star8_joint_forces_sparsity_in(casadi_int i);
 const casadi_int* star8_joint_forces_sparsity_out(casadi_int i);
 int star8_joint_forces_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int star8_joint_forces_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define star8_joint_forces_SZ_ARG 3
-#define star8_joint_forces_SZ_RES 1
+#define star8_joint_forces_SZ_ARG 4
+#define star8_joint_forces_SZ_RES 2
 #define star8_joint_forces_SZ_IW 0
-#define star8_joint_forces_SZ_W 0
+#define star8_joint_forces_SZ_W 390
 int star8_rhs_jvp(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int star8_rhs_jvp_checkout(void);
 void star8_rhs_jvp_release(int mem);
@@ -70,10 +70,10 @@ const casadi_int* star8_rhs_jvp_sparsity_in(casadi_int i);
 const casadi_int* star8_rhs_jvp_sparsity_out(casadi_int i);
 int star8_rhs_jvp_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int star8_rhs_jvp_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define star8_rhs_jvp_SZ_ARG 5
-#define star8_rhs_jvp_SZ_RES 1
+#define star8_rhs_jvp_SZ_ARG 8
+#define star8_rhs_jvp_SZ_RES 2
 #define star8_rhs_jvp_SZ_IW 0
-#define star8_rhs_jvp_SZ_W 0
+#define star8_rhs_jvp_SZ_W 979
 void star8_casadi_aux_casadi_version(int* major, int* minor, int* patch);
 int star8_casadi_aux_casadi_int_size(void);
 int star8_casadi_aux_casadi_real_size(void);

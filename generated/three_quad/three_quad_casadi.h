@@ -34,10 +34,10 @@ const casadi_int* three_quad_rhs_sparsity_in(casadi_int i);
 const casadi_int* three_quad_rhs_sparsity_out(casadi_int i);
 int three_quad_rhs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int three_quad_rhs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define three_quad_rhs_SZ_ARG 3
-#define three_quad_rhs_SZ_RES 1
+#define three_quad_rhs_SZ_ARG 4
+#define three_quad_rhs_SZ_RES 2
 #define three_quad_rhs_SZ_IW 0
-#define three_quad_rhs_SZ_W 0
+#define three_quad_rhs_SZ_W 200
 int three_quad_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int three_quad_kinematics_checkout(void);
 void three_quad_kinematics_release(int mem);

@@ -8,10 +8,10 @@
 #include <string.h>
 
 int two_quad_api_rhs(const double *x, const double *u, const double *p, double *xdot) {
-    const casadi_real *arg[3] = { x, u, p };
-    casadi_real *res[1] = { xdot };
+    const casadi_real *arg[4] = { x, u, p };
+    casadi_real *res[2] = { xdot };
     casadi_int iw[1];
-    casadi_real w[283];
+    casadi_real w[352];
     return two_quad_rhs(arg, res, iw, w, 0);
 }
 

@@ -34,10 +34,10 @@ const casadi_int* two_quad_rhs_sparsity_in(casadi_int i);
 const casadi_int* two_quad_rhs_sparsity_out(casadi_int i);
 int two_quad_rhs_work(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
 int two_quad_rhs_work_bytes(casadi_int *sz_arg, casadi_int* sz_res, casadi_int *sz_iw, casadi_int *sz_w);
-#define two_quad_rhs_SZ_ARG 3
-#define two_quad_rhs_SZ_RES 1
+#define two_quad_rhs_SZ_ARG 4
+#define two_quad_rhs_SZ_RES 2
 #define two_quad_rhs_SZ_IW 0
-#define two_quad_rhs_SZ_W 0
+#define two_quad_rhs_SZ_W 165
 int two_quad_kinematics(const casadi_real** arg, casadi_real** res, casadi_int* iw, casadi_real* w, int mem);
 int two_quad_kinematics_checkout(void);
 void two_quad_kinematics_release(int mem);

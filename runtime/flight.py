@@ -12,6 +12,10 @@ followers keep their places. Every key, with its default:
     controller = "lqt"            # "lqt": per-quadrotor LQT + Lyapunov guidance (the paper);
                                   # "lqr": runtime.formation_lqr (a full-formation LQR)
     paper = "V.A"                 # optional: compare with the paper's section V.A or V.B results
+    compare = ["lqr"]             # optional: after the main flight, fly the same scenario with
+                                  # these other controllers too, every one (the main
+                                  # controller included) with offset_frame = "leader", and
+                                  # compare them in report.md and summary.json ("comparison")
 
     [simulation]
     duration = 30.0               # s, > 0
@@ -79,8 +83,8 @@ from runtime.rotors import RotorLimits
 SCENARIO_DIR = Path(__file__).resolve().parent / "scenarios"
 CONTROLLERS = ("lqt", "lqr")
 
-_TOP = {"name", "description", "topology", "controller", "paper", "simulation", "initial",
-        "parameters", "leader", "guidance", "follower", "rotors", "lqt"}
+_TOP = {"name", "description", "topology", "controller", "paper", "compare", "simulation",
+        "initial", "parameters", "leader", "guidance", "follower", "rotors", "lqt"}
 _SIMULATION = {"duration", "control_rate", "plant_dt", "output_rate"}
 _INITIAL = {"load_position"}
 _LEADER = {"points"}
@@ -224,6 +228,9 @@ class FlightScenario:
         Rotor speed limits.
     lqt : LQTWeights
         LQT weights.
+    compare : tuple of str
+        Other controllers to fly the scenario with for the controller comparison (empty: no
+        comparison); never contains ``controller``.
 
     """
 
@@ -245,6 +252,7 @@ class FlightScenario:
     followers: tuple[FollowerSpec, ...]
     rotors: RotorLimits
     lqt: LQTWeights
+    compare: tuple[str, ...] = ()
 
     @property
     def substeps(self) -> int:
@@ -386,6 +394,7 @@ def validate(raw: Mapping[str, Any], source: str, default_name: str = "scenario"
         if paper not in PAPER_CASES:
             raise UserError(f"unknown paper case {paper!r}; choose one of "
                             f"{', '.join(PAPER_CASES)}", source, "paper")
+    compare = _compare(raw.get("compare", []), controller, source)
 
     sim = _table(raw, "simulation", _SIMULATION, source)
     duration = _positive(sim.get("duration", 30.0), source, "simulation.duration")
@@ -430,8 +439,7 @@ def validate(raw: Mapping[str, Any], source: str, default_name: str = "scenario"
         controller=controller, paper=paper, duration=duration, control_rate=control_rate,
         plant_dt=plant_dt, output_rate=output_rate, load_position=load_position,
         parameters=parameters, leader=leader, guidance=guidance, offset_frame=offset_frame,
-        followers=followers,
-        rotors=rotors, lqt=lqt)
+        followers=followers, rotors=rotors, lqt=lqt, compare=compare)
     _check_against_model(scenario)
     return scenario
 
@@ -589,6 +597,28 @@ def _rotors(table: Mapping[str, Any], source: str) -> RotorLimits:
         raise UserError(f"max_rpm = {hi:g} must exceed min_rpm = {lo:g}", source,
                         "rotors.max_rpm")
     return RotorLimits(min_rpm=lo, max_rpm=hi)
+
+
+def _compare(value: Any, controller: str, source: str) -> tuple[str, ...]:
+    """The ``compare`` list: other controllers, each known and listed once."""
+    if not isinstance(value, list):
+        raise UserError(f"expected a list of controller names such as [\"lqr\"], got {value!r}",
+                        source, "compare")
+    out: list[str] = []
+    for i, item in enumerate(value):
+        entry = f"compare[{i}]"
+        name = _string(item, source, entry)
+        if name not in CONTROLLERS:
+            raise UserError(f"unknown controller {name!r}; choose from "
+                            f"{', '.join(c for c in CONTROLLERS if c != controller)}",
+                            source, entry)
+        if name == controller:
+            raise UserError(f"{name!r} is this scenario's own controller (always in the "
+                            "comparison); list the other controllers", source, entry)
+        if name in out:
+            raise UserError(f"{name!r} is listed twice", source, entry)
+        out.append(name)
+    return tuple(out)
 
 
 def _lqt(table: Mapping[str, Any], source: str) -> LQTWeights:

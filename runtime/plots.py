@@ -19,7 +19,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 if TYPE_CHECKING:
-    from runtime.closed_loop import FlightResult
+    from runtime.closed_loop import Comparison, FlightResult
 
 COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:red", "tab:purple", "tab:brown",
           "tab:pink", "tab:olive")
@@ -213,6 +213,56 @@ def rotor_speeds(result: FlightResult, quad: str, path: Path) -> Path:
     ax.set_ylabel("rotor speed [rpm]")
     ax.grid(alpha=0.3)
     ax.legend(loc="best", fontsize=8, ncol=3)
+    return _savefig(fig, path)
+
+
+CONTROLLER_LABELS = {"lqt": "LQT + guidance", "lqr": "full-formation LQR"}
+
+
+def comparison(comp: Comparison, path: Path) -> Path:
+    """Cable tilt and formation errors against time, one colour per controller.
+
+    Parameters
+    ----------
+    comp : Comparison
+        From :func:`runtime.closed_loop.fly_comparison` (every run in the leader frame).
+    path : pathlib.Path
+        PNG file to write.
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    """
+    runs = list(comp.runs.items())
+    first = runs[0][1]
+    L = first.model.layout
+    cables = [b for b in L.bodies if L.kinds[b] == "cable"]
+    followers = first.followers
+    fig = _figure(8, 8 if followers else 3.2)
+    axes = np.atleast_1d(fig.subplots(4 if followers else 1, 1, sharex=True))
+    for i, (name, r) in enumerate(runs):
+        cols, color = r.columns, COLORS[i % len(COLORS)]
+        label = CONTROLLER_LABELS.get(name, name)
+        tilt = np.max([cols[f"{b}.tilt"] for b in cables], axis=0)
+        axes[0].plot(cols["t"], np.degrees(tilt), color=color, lw=1.3, label=label)
+        for j, f in enumerate(followers):
+            for ax, k in zip(axes[1:], ("dx", "dy", "dz"), strict=True):
+                ax.plot(cols["t"], cols[f"{f}.{k}"], color=color, ls=STYLES[j % len(STYLES)],
+                        lw=1.2, label=f"{label}, {f}" if k == "dx" else None)
+    axes[0].set_ylabel("largest cable\ntilt [deg]")
+    for ax, label in zip(axes[1:], ("dx north [m]", "dy east [m]", "dz down [m]"),
+                         strict=False):
+        ax.set_ylabel(label)
+        ax.axhline(0.0, color="k", lw=0.6)
+    for ax in axes:
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="best", fontsize=8)
+    if followers:
+        axes[1].legend(loc="best", fontsize=7, ncol=max(1, len(followers)))
+    axes[-1].set_xlabel("time [s]")
+    fig.suptitle(f"{first.scenario.name}: controllers compared (offsets in the leader frame)")
     return _savefig(fig, path)
 
 

@@ -2,7 +2,8 @@
 
 The paper (section V) reports bounds and qualitative statements, not tables; they are quoted
 here as :data:`PAPER` and put next to the measured values. Only scenarios with
-``paper = "V.A"`` or ``"V.B"`` get the comparison table.
+``paper = "V.A"`` or ``"V.B"`` get the comparison table. Scenarios with a ``compare`` list get
+a controller comparison section (:func:`controller_comparison`).
 """
 
 from __future__ import annotations
@@ -167,6 +168,77 @@ def _metrics(result: FlightResult) -> list[str]:
     return out + [""]
 
 
+CONTROLLER_NAMES = {"lqt": "LQT + guidance (per quadrotor)", "lqr": "full-formation LQR"}
+COMPARISON_FIGURE = "comparison.png"
+
+
+def controller_comparison(result: FlightResult, picture: str | None = None) -> list[str]:
+    """The controller comparison section: one column per controller, then notes and figure.
+
+    Parameters
+    ----------
+    result : FlightResult
+        The main flight; its ``summary["comparison"]`` (from
+        :func:`runtime.closed_loop.fly_comparison`) is rendered; none: no section.
+    picture : str, optional
+        File name of the comparison figure, shown below the table.
+
+    Returns
+    -------
+    list of str
+        Markdown lines.
+
+    """
+    C = result.summary.get("comparison")
+    if not C:
+        return []
+    names = C["controllers"]
+    runs = [C["runs"][c] for c in names]
+    out = ["## Controller comparison: LQT + guidance vs full-formation LQR", "",
+           "The same scenario (leader profile, topology, parameters, rotor limits, duration) "
+           "flown with each controller, every run with offsets in the leader's heading frame "
+           f"(`offset_frame = \"{C['offset_frame']}\"`): the formation turns with the leader, "
+           "as the full-formation LQR turns it with the heading reference.", "",
+           "| quantity | " + " | ".join(CONTROLLER_NAMES.get(c, c) for c in names) + " |",
+           "|---|" + "---|" * len(names)]
+
+    def row(label: str, cells: list[str]) -> None:
+        out.append(f"| {label} | " + " | ".join(cells) + " |")
+
+    row("load peak swing / rock / heading", [
+        f"{r['load_peak_deg']['swing']:.2f} / {r['load_peak_deg']['rock']:.2f} / "
+        f"{r['load_peak_deg']['heading']:.2f} deg" for r in runs])
+    row("load heading minus leader heading reference, peak",
+        [f"{r['load_peak_deg']['heading_vs_reference']:.2f} deg" for r in runs])
+    cables = list(runs[0]["cable_tilt_peak_deg"])
+    row(f"peak cable tilt ({', '.join(cables)})", [
+        ", ".join(f"{r['cable_tilt_peak_deg'][b]:.1f}" for b in cables) + " deg" for r in runs])
+    for f in runs[0]["formation_error_max_abs_m"]:
+        for ax in ("x", "y", "z"):
+            row(f"max \\|d{ax}\\| of {f}",
+                [f"{_fmt(r['formation_error_max_abs_m'][f][ax], 4)} m" for r in runs])
+        row(f"max \\|dpsi\\| of {f}",
+            [f"{r['formation_error_max_abs_m'][f]['psi_deg']:.2f} deg" for r in runs])
+    row("leader velocity RMS error vx, vy, vz (norm)", [
+        ", ".join(_fmt(r["leader_velocity_rms_error_mps"][k], 4) for k in ("vx", "vy", "vz"))
+        + f" ({_fmt(r['leader_velocity_rms_error_mps']['norm'], 4)}) m/s" for r in runs])
+    row("load velocity RMS error (norm)",
+        [f"{_fmt(r['load_velocity_rms_error_mps']['norm'], 4)} m/s" for r in runs])
+    row("peak rotor speed", [f"{r['peak_rpm']:.0f} rpm" for r in runs])
+    row("time saturated (any rotor)",
+        [f"{r['saturated_s']:.2f} s" if r["saturated"] else "none" for r in runs])
+    row("wall time of the control loop",
+        [f"{r['wall_time_s']:.3f} s ({r['loop']})" for r in runs])
+    out.append("")
+    out += [f"- {n}" for n in C["notes"]]
+    out += ["- Formation error in this table: the leader's position plus the offset rotated by "
+            "the leader's measured heading, minus the follower's position (both controllers)."]
+    out.append("")
+    if picture:
+        out += [f"![controller comparison]({picture})", ""]
+    return out
+
+
 DEFINITIONS = """## Definitions
 
 - **Formation error** of a follower (eq. 29): `dx, dy, dz` are the leader's position plus the
@@ -203,6 +275,9 @@ def render(result: FlightResult, pictures: list[str], gif: str | None) -> str:
     lines += [f"- {d}" for d in describe_profile(S["leader_profile"])] + [""]
     lines += _comparison(result)
     lines += _metrics(result)
+    comparison_picture = COMPARISON_FIGURE if COMPARISON_FIGURE in pictures else None
+    lines += controller_comparison(result, comparison_picture)
+    pictures = [p for p in pictures if p != comparison_picture]
     if gif:
         lines += ["## Animation", "", f"![flight animation]({gif})", ""]
     if pictures:

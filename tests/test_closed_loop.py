@@ -312,7 +312,7 @@ def test_run_flight_writes_every_output(tmp_path):
     summary = run_flight(str(scenario), out, progress=False)
     names = {p.name for p in out.iterdir()}
     figures = {"leader_velocity.png", "paths_3d.png", "formation_errors.png", "load_angles.png",
-               "rotor_speeds_quad1.png", "rotor_speeds_quad2.png"}
+               "rotor_speeds_quad1.png", "rotor_speeds_quad2.png", "comparison.png"}
     assert figures | {"trajectory.csv", "summary.json", "report.md", "flight.gif"} <= names
     assert not [n for n in names if n.startswith(".")]  # no temporary files left behind
     with open(out / "trajectory.csv", newline="") as fh:
@@ -332,6 +332,10 @@ def test_run_flight_writes_every_output(tmp_path):
     for f in figures | {"flight.gif"}:
         assert f"]({f})" in report
     assert "< 0.5 m" in report  # the paper's V.A bound sits beside our number
+    # The file's compare = ["lqr"]: both controllers in summary.json and in report.md.
+    assert set(written["comparison"]["runs"]) == {"lqt", "lqr"}
+    assert written["comparison"] == summary["comparison"]
+    assert "## Controller comparison" in report and "full-formation LQR |" in report
     from PIL import Image
 
     with Image.open(out / "flight.gif") as gif:

@@ -168,6 +168,11 @@ BAD = [
     (BASE + "[lqt]\nq_long = [1.0, 0.0]\n", "lqt.q_long", "positive definite"),
     (BASE + "[initial]\nload_position = [0.0, 0.0]\n", "initial.load_position",
      "list of 3 numbers"),
+    ('compare = "lqr"\n' + BASE, "compare", "list of controller names"),
+    ('compare = ["pid"]\n' + BASE, "compare[0]", "unknown controller"),
+    ("compare = [1]\n" + BASE, "compare[0]", "expected a string"),
+    ('compare = ["lqt"]\n' + BASE, "compare[0]", "own controller"),
+    ('controller = "lqr"\ncompare = ["lqt", "lqt"]\n' + BASE, "compare[1]", "listed twice"),
 ]
 
 

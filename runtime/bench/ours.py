@@ -299,7 +299,7 @@ def closed_loop_rows(table: Table, repeats: int,
                 with tempfile.TemporaryDirectory(prefix="slungload-bench-flight-") as tmp:
                     s, result = timed(lambda d=tmp, f=flight: run_flight(
                         f, Path(d), backend="c", figures=False, animation=False,
-                        progress=False), 1)
+                        progress=False, compare=False), 1)
                 whole.append(s.median)
                 if isinstance(result, dict) and isinstance(result.get("wall_time_s"), float):
                     loop.append(result["wall_time_s"])

@@ -78,7 +78,7 @@ def _fd_jacobians(m, x, u, p):
     return jx, ju
 
 
-@pytest.mark.parametrize("backend", ["c", "casadi"])
+@pytest.mark.parametrize("backend", ["c", "casadi", "numpy"])
 @pytest.mark.parametrize("name", ["star1", "star2", "star3", "star4", "two_quad"])
 def test_jacobians_match_central_differences(name, backend, rng):
     m = model(name, backend)

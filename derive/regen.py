@@ -19,7 +19,6 @@ from importlib import metadata
 from pathlib import Path
 
 from derive import casadi_model, render
-from derive.errors import UserError
 from derive.spec import STAR_MAX, Formation, load_formation, shipped_names
 from derive.sympy_model import build_jvp_program, build_program
 from derive.topology import default_params, make_layout
@@ -182,6 +181,3 @@ def fix_command(targets: list[str]) -> str:
     return ("slungload derive --all" if sorted(targets) == sorted(all_targets())
             else "slungload derive " + " ".join(targets))
 
-
-__all__ = ["UserError", "all_targets", "check_targets", "derive_targets", "fix_command",
-           "generate_files", "write_model"]

@@ -102,10 +102,6 @@ class Layout:
         """Index of each body's ``qw`` in the state vector, file order."""
         return tuple(3 + 4 * i for i in range(len(self.bodies)))
 
-    def index(self) -> dict[str, int]:
-        """State name to slot."""
-        return {n: i for i, n in enumerate(self.state_names)}
-
 
 def make_layout(formation: Formation) -> Layout:
     """Orient the joint graph from the load and name every slot.

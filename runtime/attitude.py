@@ -34,16 +34,3 @@ def quat_to_dcm(q: np.ndarray) -> np.ndarray:
         [1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
         [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
         [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-
-
-def axis_angle_to_quat(axis: np.ndarray, angle: float) -> np.ndarray:
-    """Quaternion of a rotation by ``angle`` about ``axis``."""
-    axis = np.asarray(axis, dtype=float)
-    axis = axis / np.linalg.norm(axis)
-    return np.concatenate([[np.cos(angle / 2)], np.sin(angle / 2) * axis])
-
-
-def canonical(q: np.ndarray) -> np.ndarray:
-    """The same rotation with qw >= 0 (a quaternion and its negative are one rotation)."""
-    q = np.asarray(q, dtype=float)
-    return -q if q[0] < 0 else q

@@ -79,3 +79,15 @@ def test_scenario_errors_found_against_the_model(tmp_path):
     with pytest.raises(UserError, match="cable1 is a cable: only 'force' applies"):
         run_scenario(load_scenario(path), tmp_path / "out", progress=False)
     assert not (tmp_path / "out" / "trajectory.csv").exists()
+
+
+def test_shipped_free_swing_conserves_energy(tmp_path):
+    """The shipped free-motion scenario: nothing drives it, so its energy must not drift.
+
+    DOP853 at 1e-11 over 3 s leaves ~1e-13 relative; 1e-9 catches any missing model term.
+    """
+    path = ROOT / "runtime" / "scenarios" / "free-swing-three-quad.toml"
+    summary = run_scenario(load_scenario(path), tmp_path, progress=False)
+    assert summary["energy"]["conserved"] is True
+    assert summary["energy"]["relative_drift"] < 1e-9
+    assert summary["max_joint_residual_m"] < 1e-12

@@ -155,6 +155,15 @@ class Model:
             _warn_once("tools", f"{self.name} was generated with {self._lock['tools']}, installed "
                        f"are {installed}; `slungload derive --check` tells whether it matters")
 
+    @property
+    def spec(self) -> dict[str, Any]:
+        """The canonical formation spec the model was generated from (from its lock file)."""
+        return self._lock["spec"]
+
+    def body_spec(self, body: str) -> dict[str, Any]:
+        """One body's entry of :attr:`spec` (mass, inertia, arm, torque_ratio, ...)."""
+        return next(b for b in self.spec["body"] if b["name"] == body)
+
     # --- parameters ---------------------------------------------------------------------------
 
     def param_vector(self, overrides: dict[str, float] | None = None) -> np.ndarray:

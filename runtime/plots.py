@@ -288,7 +288,7 @@ def figures(result: FlightResult, out_dir: Path) -> list[str]:
 def _frame_geometry(result: FlightResult) -> dict[str, np.ndarray]:
     """World (ENU) segments to draw at every output sample: arms, cables, load ring."""
     cols, L = result.columns, result.model.layout
-    spec = {b["name"]: b for b in result.model._lock["spec"]["body"]}
+    spec = {b["name"]: b for b in result.model.spec["body"]}
     pnames = {n: i for i, n in enumerate(L.param_names)}
     enu = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # NED -> ENU
     geo: dict[str, np.ndarray] = {}

@@ -217,10 +217,7 @@ def _input_vectors(model: Model, scenario: Scenario,
 
 
 def _quad_value(model: Model, body: str, key: str) -> float:
-    import json
-
-    lock = json.loads((model.root / model.name / "model.lock.json").read_text())
-    return next(b[key] for b in lock["spec"]["body"] if b["name"] == body)
+    return model.body_spec(body)[key]
 
 
 def run_scenario(scenario: Scenario, out_dir: Path, progress: bool = True) -> dict[str, Any]:

@@ -94,7 +94,10 @@ def load_scenario(path: str | Path) -> Scenario:
     """Read and check an open-loop scenario file."""
     src = str(path)
     if not Path(path).is_file():
-        raise UserError("scenario file not found", src)
+        from runtime.flight import builtin_flight_scenarios
+
+        raise UserError("no such scenario file; built-in flights are "
+                        f"{', '.join(builtin_flight_scenarios())}", src)
     try:
         raw = tomllib.loads(Path(path).read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:

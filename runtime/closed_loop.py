@@ -95,65 +95,19 @@ from derive.errors import UserError
 from derive.quadrotor import QuadrotorParams
 from runtime.attitude import quat_to_euler
 from runtime.flight import FlightScenario, load_scenario
+from runtime.hover import level_state as hover_state
+from runtime.hover import thrust_solution as trim_thrusts
 from runtime.integrate import NonFiniteStateError
 from runtime.lqt import ChannelGains, design_channels
 from runtime.model import Model, load_model
 from runtime.output import Progress, body_columns, max_joint_residual, write_csv, write_json
 from runtime.rotors import mixer_matrix
-from runtime.state import make_state
 
 TAU = 2.0 * math.pi
 
 
 # ---------------------------------------------------------------------------------------------
 # Setup
-
-
-def hover_state(model: Model, load_position: tuple[float, float, float]) -> np.ndarray:
-    """Level hover: every body level, cables vertical, at rest, root (load) at ``load_position``."""
-    return make_state(model, root_position=load_position)
-
-
-def trim_thrusts(model: Model, x: np.ndarray, params: np.ndarray) -> tuple[np.ndarray, float]:
-    """Quadrotor thrusts that hold the formation still at state ``x``.
-
-    The model's right-hand side is affine in ``u``: ``xdot = f(x, 0) + B(x) u``. The thrust
-    columns of ``B`` are found from one right-hand side evaluation each, and the thrusts that
-    zero the acceleration rows (root acceleration and every angular acceleration) are the
-    least-squares solution. For a statically indeterminate formation (four or more vertical
-    cables) that is the smallest-norm one.
-
-    Parameters
-    ----------
-    model : Model
-        The formation model.
-    x : numpy.ndarray
-        The hover state (see :func:`hover_state`).
-    params : numpy.ndarray
-        Parameter vector.
-
-    Returns
-    -------
-    thrusts : numpy.ndarray
-        One total thrust [N] per quadrotor, layout order.
-    residual : float
-        Largest acceleration left over [m/s^2 or rad/s^2]; about 1e-12 when ``x`` can be an
-        equilibrium.
-
-    """
-    L = model.layout
-    u0 = model.zero_input()
-    f0 = model.rhs(0.0, x, u0, params)
-    acc = slice(L.nx - L.nv, L.nx)
-    cols = []
-    for q in L.quadrotors:
-        u = u0.copy()
-        u[L.input_index(f"{q}.thrust")] = 1.0
-        cols.append(model.rhs(0.0, x, u, params)[acc] - f0[acc])
-    B = np.column_stack(cols)
-    thrusts, *_ = np.linalg.lstsq(B, -f0[acc], rcond=None)
-    residual = float(np.abs(B @ thrusts + f0[acc]).max())
-    return thrusts, residual
 
 
 def _spec_bodies(model: Model) -> dict[str, dict[str, Any]]:

@@ -14,6 +14,34 @@ def level_state(model: Model, root_position: tuple[float, float, float] = (0.0, 
     return make_state(model, root_position)
 
 
+def thrust_solution(model: Model, x: np.ndarray,
+                    params: np.ndarray) -> tuple[np.ndarray, float]:
+    """Least-squares quadrotor thrusts that zero every acceleration at state ``x``.
+
+    The right-hand side is affine in the inputs, so one evaluation per thrust column gives the
+    linear problem; for a statically indeterminate formation the smallest-norm thrusts.
+
+    Returns
+    -------
+    thrusts : numpy.ndarray
+        One thrust (N) per quadrotor, layout order.
+    residual : float
+        Largest acceleration left over; about 1e-12 when ``x`` can be an equilibrium.
+    """
+    L = model.layout
+    u0 = model.zero_input()
+    acc = slice(L.nx - L.nv, L.nx)
+    f0 = model.rhs(0.0, x, u0, params)[acc]
+    cols = []
+    for q in L.quadrotors:
+        u = u0.copy()
+        u[L.input_index(f"{q}.thrust")] = 1.0
+        cols.append(model.rhs(0.0, x, u, params)[acc] - f0)
+    B = np.column_stack(cols)
+    thrusts, *_ = np.linalg.lstsq(B, -f0, rcond=None)
+    return thrusts, float(np.abs(B @ thrusts + f0).max())
+
+
 def hover_thrusts(model: Model, params: np.ndarray,
                   x: np.ndarray | None = None) -> dict[str, float]:
     """Thrust of each quadrotor that makes every acceleration zero at the level state.
@@ -29,19 +57,7 @@ def hover_thrusts(model: Model, params: np.ndarray,
     """
     L = model.layout
     x = level_state(model) if x is None else x
-    u0 = np.zeros(L.nu)
-    vel = slice(3 + 4 * len(L.bodies), L.nx)
-    base = model.rhs(0.0, x, u0, params)[vel]
-    cols = []
-    for q in L.quadrotors:
-        u = u0.copy()
-        u[L.input_index(f"{q}.thrust")] = 1.0
-        cols.append(model.rhs(0.0, x, u, params)[vel] - base)
-    thrust, *_ = np.linalg.lstsq(np.column_stack(cols), -base, rcond=None)
-    u = u0.copy()
-    for q, t in zip(L.quadrotors, thrust, strict=True):
-        u[L.input_index(f"{q}.thrust")] = t
-    residual = np.abs(model.rhs(0.0, x, u, params)[vel]).max()
+    thrust, residual = thrust_solution(model, x, params)
     if residual > 1e-9:
         raise ValueError(f"{L.name}: no level hover with vertical thrusts (accelerations "
                          f"{residual:.3g} remain)")

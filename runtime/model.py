@@ -348,33 +348,33 @@ class _CModel:
             raise RuntimeError(f"{self.model.name}_api_{fname} failed")
         return outs
 
-    def rhs(self, x: np.ndarray, u: np.ndarray, p: np.ndarray) -> np.ndarray:
-        # The hot path of solve_ivp: copy into fixed buffers whose addresses are cached
-        # (reading ndarray.ctypes.data costs more than the model itself).
-        bx, bu, bp, bout = self.buffers
+    def _load(self, x: np.ndarray, u: np.ndarray, p: np.ndarray) -> None:
+        """Copy the arguments into the fixed buffers whose addresses are cached.
+
+        Reading ``ndarray.ctypes.data`` costs more than the model itself, so the hot paths
+        (rhs for solve_ivp, rk4 for the flight loop) pass cached addresses.
+        """
+        bx, bu, bp, _ = self.buffers
         try:
             bx[:], bu[:], bp[:] = x, u, p
         except ValueError:
             for a, k in ((x, "x"), (u, "u"), (p, "p")):
                 self._vec(a, self.sizes[k], k)
             raise
+
+    def rhs(self, x: np.ndarray, u: np.ndarray, p: np.ndarray) -> np.ndarray:
+        self._load(x, u, p)
         if self.rhs_fn(*self.addresses):
             raise RuntimeError(f"{self.model.name}_api_rhs failed")
-        return bout.copy()
+        return self.buffers[3].copy()
 
     def rk4(self, x: np.ndarray, u: np.ndarray, p: np.ndarray, dt: float,
             steps: int) -> np.ndarray:
-        bx, bu, bp, bout = self.buffers
-        try:
-            bx[:], bu[:], bp[:] = x, u, p
-        except ValueError:
-            for a, k in ((x, "x"), (u, "u"), (p, "p")):
-                self._vec(a, self.sizes[k], k)
-            raise
+        self._load(x, u, p)
         ax, au, ap, aout = self.addresses
         if self.rk4_fn(ax, au, ap, dt, steps, aout):
             raise RuntimeError(f"{self.model.name}_api_rk4 failed")
-        return bout.copy()
+        return self.buffers[3].copy()
 
     def jacobians(self, x: np.ndarray, u: np.ndarray, p: np.ndarray):
         L, n = self.model.layout, self.model.name

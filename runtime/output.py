@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 
 from runtime.model import Model
-from runtime.state import attach_vector
+from runtime.state import batch_kinematics, joint_residuals
 
 
 def body_columns(model: Model, times: np.ndarray, states: np.ndarray,
@@ -42,46 +42,9 @@ def body_columns(model: Model, times: np.ndarray, states: np.ndarray,
     return cols
 
 
-def batch_kinematics(model: Model, states: np.ndarray,
-                     params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """World CoM positions and velocities along a trajectory, each (T, nb, 3).
-
-    Uses the generated NumPy module, which evaluates the whole trajectory as one batch.
-    """
-    pos, vel = model._py.kinematics(np.asarray(states, dtype=float).T,
-                                    np.asarray(params, dtype=float)[:, None])
-    return np.moveaxis(pos, -1, 0), np.moveaxis(vel, -1, 0)
-
-
 def max_joint_residual(model: Model, states: np.ndarray, params: np.ndarray) -> float:
-    """Largest distance between connected attach points over a trajectory (m).
-
-    Like :func:`runtime.state.joint_residuals`, from positions and attitudes alone.
-    """
-    L = model.layout
-    states = np.asarray(states, dtype=float)
-    pos, _ = batch_kinematics(model, states, params)
-    worst = 0.0
-    for a, b in L.joints:
-        ends = []
-        for end in (a, b):
-            body, point = end.split(".")
-            k = L.bodies.index(body)
-            q = states[:, L.quaternion_slots[k]:L.quaternion_slots[k] + 4]
-            ends.append(pos[:, k] + np.einsum("tij,j->ti", dcm_batch(q),
-                                              attach_vector(model, params, body, point)))
-        worst = max(worst, float(np.linalg.norm(ends[0] - ends[1], axis=1).max()))
-    return worst
-
-
-def dcm_batch(q: np.ndarray) -> np.ndarray:
-    """Body-to-world rotation matrices (T, 3, 3) of quaternions (T, 4)."""
-    q = q / np.linalg.norm(q, axis=1, keepdims=True)
-    w, x, y, z = q.T
-    return np.stack([
-        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)], -1),
-        np.stack([2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)], -1),
-        np.stack([2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], -1)], 1)
+    """Largest distance between connected attach points over a trajectory (m)."""
+    return float(joint_residuals(model, np.atleast_2d(states), params).max())
 
 
 def _atomic(path: Path, write: Any) -> None:

@@ -71,27 +71,40 @@ def rates(model: Model, x: np.ndarray) -> np.ndarray:
     return np.asarray(x[start:]).reshape(-1, 3)
 
 
+def batch_kinematics(model: Model, states: np.ndarray,
+                     params: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """World CoM positions and velocities along a trajectory (T, nx), each (T, nb, 3).
+
+    Uses the generated NumPy module, which evaluates the whole trajectory as one batch.
+    """
+    pos, vel = model._py.kinematics(np.asarray(states, dtype=float).T,
+                                    np.asarray(params, dtype=float)[:, None])
+    return np.moveaxis(pos, -1, 0), np.moveaxis(vel, -1, 0)
+
+
 def joint_residuals(model: Model, x: np.ndarray, params: np.ndarray) -> np.ndarray:
     """Distance between the two attach points of every joint (m), from positions and attitudes.
 
     Computed from the world positions and quaternions alone, independently of how the model
-    placed the bodies, so it checks that connected attach points coincide.
+    placed the bodies, so it checks that connected attach points coincide.  ``x`` is one state
+    (result: one value per joint) or a trajectory (T, nx) (result: (T, n_joints)).
     """
     from runtime.attitude import quat_to_dcm
 
     L = model.layout
-    pos = model.positions(x, params)
-    quats = quaternions(model, x)
+    states = np.atleast_2d(np.asarray(x, dtype=float))
+    pos, _ = batch_kinematics(model, states, params)
     out = []
     for a, b in L.joints:
         ends = []
         for end in (a, b):
             body, point = end.split(".")
             k = L.bodies.index(body)
-            ends.append(pos[k] + quat_to_dcm(quats[k]) @ attach_vector(model, params, body,
-                                                                       point))
-        out.append(np.linalg.norm(ends[0] - ends[1]))
-    return np.array(out)
+            C = quat_to_dcm(states[:, L.quaternion_slots[k]:L.quaternion_slots[k] + 4])
+            ends.append(pos[:, k] + C @ attach_vector(model, params, body, point))
+        out.append(np.linalg.norm(ends[0] - ends[1], axis=-1))
+    res = np.stack(out, axis=-1)
+    return res[0] if np.ndim(x) == 1 else res
 
 
 def attach_vector(model: Model, params: np.ndarray, body: str, point: str) -> np.ndarray:

@@ -30,7 +30,7 @@ from dataclasses import replace
 import numpy as np
 
 from slungload.derive.errors import UserError
-from slungload.derive.spec import Body, Formation, Joint
+from slungload.derive.spec import BODY_MAX, NAME_MAX, Body, Formation, Joint
 
 MAX_SEGMENTS = 32
 
@@ -100,8 +100,9 @@ def expand(formation: Formation, segments: Mapping[str, int],
     Raises
     ------
     UserError
-        When a count is out of range, names a body that is not a cable, or a link name is
-        already taken.
+        When a count is out of range, names a body that is not a cable, a link name is
+        already taken or longer than a name may be, or the links take the formation past
+        :data:`~slungload.derive.spec.BODY_MAX` bodies.
     """
     split = {c: k for c, k in segments.items() if k != 1}
     for cable, count in segments.items():
@@ -123,12 +124,24 @@ def expand(formation: Formation, segments: Mapping[str, int],
             bodies.append(body)
             continue
         links = _links(body, split[body.name])
+        entry = f"body ({body.name}).segments"
+        longest = links[-1].name
+        if len(longest) > NAME_MAX:
+            # The link names are body names: the same limit keeps generated identifiers short.
+            raise UserError(f"link name {longest!r} would be {len(longest)} characters, more "
+                            f"than the {NAME_MAX} a body name may have: shorten the cable's "
+                            "name", formation.source, entry)
         clash = sorted({b.name for b in links} & taken)
         if clash:
             raise UserError(f"cannot split {body.name} into segments: body name(s) "
-                            f"{', '.join(clash)} already taken", formation.source,
-                            f"body ({body.name}).segments")
+                            f"{', '.join(clash)} already taken", formation.source, entry)
         bodies += links
+    total = len(bodies)
+    if total > BODY_MAX:
+        counts = ", ".join(f"{c} = {k}" for c, k in split.items())
+        raise UserError(f"splitting the cables ({counts}) gives {total} bodies, more than the "
+                        f"{BODY_MAX} a formation may have: use fewer segments", formation.source,
+                        "segments")
 
     def rename(body: str, point: str) -> tuple[str, str]:
         if body not in split:

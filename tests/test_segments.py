@@ -123,6 +123,38 @@ def test_a_link_name_that_is_taken_is_refused(tmp_path):
         load_formation(path)
 
 
+def _pair_with_cable(tmp_path, cable: str, segments: int):
+    text = (ROOT / "derive" / "formations" / "two_quad.toml").read_text()
+    text = text.replace('name = "cable1"\nkind = "cable"',
+                        f'name = "{cable}"\nkind = "cable"\nsegments = {segments}')
+    path = tmp_path / "long.toml"
+    path.write_text(text.replace('"cable1.', f'"{cable}.'))
+    return path
+
+
+def test_a_link_name_longer_than_a_name_is_refused(tmp_path):
+    # 31 characters: a legal cable name, whose links "<cable>_10" would be 34.
+    cable = "c" * 31
+    path = _pair_with_cable(tmp_path, cable, 10)
+    with pytest.raises(UserError) as err:
+        load_formation(path)
+    assert str(err.value).startswith(f"{path}: body ({cable}).segments: link name ")
+    assert "more than the 32 a body name may have" in str(err.value)
+    # At the limit: a 30-character cable's links "<cable>_9" have 32 characters, accepted.
+    load_formation(_pair_with_cable(tmp_path, "c" * 30, 9))
+
+
+def test_links_beyond_the_body_limit_are_refused(tmp_path):
+    path = _pair_with_cable(tmp_path, "cable1", 32)
+    load_formation(path)  # 2 quadrotors + 32 links + load + the other cable: within 64
+    text = path.read_text().replace('name = "cable2"\nkind = "cable"',
+                                    'name = "cable2"\nkind = "cable"\nsegments = 32')
+    path.write_text(text)
+    with pytest.raises(UserError, match=r"long.toml: segments: splitting the cables \(cable1 = "
+                       r"32, cable2 = 32\) gives 67 bodies, more than the 64"):
+        load_formation(path)
+
+
 @pytest.mark.slow
 def test_cli_segments_override_writes_a_k_model(tmp_path):
     proc = subprocess.run([sys.executable, "-m", "slungload.cli", "derive", "star:1",

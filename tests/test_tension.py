@@ -13,9 +13,11 @@ import numpy as np
 import pytest
 
 from slungload import tension
+from slungload.derive.errors import UserError
 from slungload.flight import run_flight, simulate
 from slungload.model.core import load_model
 from slungload.scenarios.flight import load_scenario
+from slungload.scenarios.open_loop import load_scenario as load_open_loop
 from slungload.trim import level_state, thrust_solution
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -113,6 +115,30 @@ def test_open_loop_push_is_reported_as_compression(tmp_path):
     assert bottom[-1] < -tension.COMPRESSION_N
     assert "cable1 is in compression (0.20-0.40 s" in proc.stderr
     assert "the rigid-cable model is not valid there" in proc.stderr
+
+
+def test_open_loop_stop_on_compression_ends_at_the_first_push(tmp_path):
+    """The same push with ``stop_on_compression``: outputs end at the 0.2 s sample."""
+    path = tmp_path / "push.toml"
+    path.write_text("stop_on_compression = true\n" + OPEN_LOOP)
+    proc = subprocess.run([sys.executable, "-m", "slungload.cli", "simulate", str(path),
+                           "--out", str(tmp_path / "out")], cwd=ROOT, capture_output=True,
+                          text=True)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads((tmp_path / "out" / "summary.json").read_text())
+    assert summary["cables"]["stopped_at_s"] == pytest.approx(0.2)
+    assert summary["duration"] == pytest.approx(0.2)
+    data = np.loadtxt(tmp_path / "out" / "trajectory.csv", delimiter=",", skiprows=1)
+    assert data[-1, 0] == pytest.approx(0.2)
+    assert "stopped at t = 0.20 s (stop_on_compression)" in proc.stderr
+
+
+def test_open_loop_stop_on_compression_must_be_a_boolean(tmp_path):
+    path = tmp_path / "bad.toml"
+    path.write_text('stop_on_compression = "yes"\n' + OPEN_LOOP)
+    with pytest.raises(UserError, match=r"bad.toml: stop_on_compression: expected true or "
+                       r"false, got 'yes'"):
+        load_open_loop(path)
 
 
 @pytest.fixture(scope="module")

@@ -8,6 +8,8 @@ A scenario file (TOML)::
                                    # must be a whole number (at most MAX_ROWS)
     integrator = "adaptive"        # or "rk4" (then: step = 1e-3)
     backend = "c"                  # numpy | casadi | c
+    stop_on_compression = false    # true: end the run (outputs and summary) at the first
+                                   # sample where a cable pushes (slungload.tension)
 
     [params]                       # overrides by parameter name, checked like a formation
     "quad1.mass" = 0.7             # file (slungload.params.checked_params)
@@ -54,7 +56,7 @@ from slungload.state import make_state
 from slungload.trim import hover_thrusts
 
 TOP = {"topology", "duration", "output_rate", "integrator", "step", "backend", "params",
-       "initial", "input", "description"}
+       "initial", "input", "description", "stop_on_compression"}
 INITIAL = {"position", "velocity", "attitude", "rate"}
 INPUT = {"thrust", "torque", "rotors", "force"}
 ATTITUDE = {"euler_deg", "euler", "quaternion"}
@@ -81,6 +83,7 @@ class Scenario:
     attitudes: dict[str, np.ndarray]
     rates: dict[str, tuple[float, float, float]]
     schedule: list[tuple[float, dict[str, Any]]] = field(default_factory=list)
+    stop_on_compression: bool = False
 
     @property
     def rows(self) -> int:
@@ -136,8 +139,13 @@ def parse_scenario(raw: dict[str, Any], src: str) -> Scenario:
             raise UserError(f"must be within +-{MAX_POSITION:g} m, got {c:g}", src,
                             f"initial.position[{i}]")
     velocity = val.vector(init.get("velocity", [0.0, 0.0, 0.0]), 3, src, "initial.velocity")
+    stop = raw.get("stop_on_compression", False)
+    if not isinstance(stop, bool):
+        raise UserError(f"expected true or false, got {val.shown(stop)}", src,
+                        "stop_on_compression")
     return Scenario(src, topology, duration, rate, integrator, step, backend, params,
-                    position, velocity, attitudes, rates, _schedule(raw.get("input", []), src))
+                    position, velocity, attitudes, rates, _schedule(raw.get("input", []), src),
+                    stop)
 
 
 def _attitude(spec: Any, src: str, entry: str) -> np.ndarray:
@@ -331,7 +339,17 @@ def run_scenario(scenario: Scenario, out_dir: Path, progress: bool = True) -> di
     wall = time.perf_counter() - wall
     cols = output.body_columns(model, times, states, params)
     cols.update(tension.trajectory_columns(model, states, [inputs(t) for t in times], params))
+    stop = None
+    if scenario.stop_on_compression:
+        stop = tension.first_compression(times, tension.cable_minimum(model, cols))
+    if stop is not None:  # the run ends at the first push: outputs and summary up to it
+        times, states = times[:stop + 1], states[:stop + 1]
+        cols = {k: v[:stop + 1] for k, v in cols.items()}
     cables = tension.tension_summary(model, times, cols)
+    if stop is not None:
+        cables["stopped_at_s"] = float(times[-1])
+        print(f"slungload: stopped at t = {times[-1]:.2f} s (stop_on_compression)",
+              file=sys.stderr)
     for line in tension.compression_lines(cables):
         print(f"slungload: warning: {line}", file=sys.stderr)
     out_dir = Path(out_dir)

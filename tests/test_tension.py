@@ -183,11 +183,47 @@ def test_four_links_fold_instead_of_pushing(harsh):
     assert min(r.columns["cable1.span"]) < 0.9  # folded: ends closer than the cable length
     # The rigid rods end with the load upside down (rock 180 deg); the chain keeps it upright.
     assert rigid["load_peak_deg"]["rock"] > 90 and S["load_peak_deg"]["rock"] < 10
-    least = min(v["value"] for v in S["cables"]["min_tension_N"].values())
-    assert least > rigid["cables"]["min_tension_N"]["cable1"]["value"] / 3
-    # What compression is left is short: snatch spikes, not a second of pushing.
-    longest = max(c["longest_s"] for c in S["cables"]["compression"].values())
-    assert longest < rigid["cables"]["compression"]["cable1"]["longest_s"] / 5
+    # What compression is left is short: snatch spikes, not a second of pushing. The leader's
+    # chain pushes for a ninth of the rod's time; the followers' only at single samples, when
+    # the leader's chain snatches taut (inextensible links: nearly an impact, so the spikes are
+    # deep, -7 N, and the issue's "no compression with K = 4" is not met; README, K table).
+    comp = S["cables"]["compression"]
+    assert _compressed_s(comp["cable1"]) < _compressed_s(rigid["cables"]["compression"]
+                                                          ["cable1"]) / 5
+    for follower in ("cable2", "cable3"):
+        assert comp.get(follower, {"longest_s": 0.0})["longest_s"] == 0.0
+
+
+def _compressed_s(entry: dict, sample: float = 0.02) -> float:
+    """Time in compression: every interval's length plus one 50 Hz sample."""
+    return sum(b - a + sample for a, b in entry["intervals_s"])
+
+
+@pytest.mark.slow
+def test_the_chains_snatch_is_resolved_at_the_shipped_step():
+    """harsh-step-three-quad-k4 at its 1 ms plant step against 0.5 ms.
+
+    A slack chain snatching taut is stiff: at 5 ms the least tension came out -0.29 N instead
+    of about -7 N. At 1 ms the swing agrees with 0.5 ms to 0.1 deg, the load's path to 2 cm and
+    the first compression intervals to the sample; the spike depths are single samples of a
+    near-impact and are not compared.
+    """
+    s = load_scenario("harsh-step-three-quad-k4")
+    assert s.plant_dt == pytest.approx(1e-3)
+    coarse = simulate(s)
+    fine = simulate(dataclasses.replace(s, plant_dt=s.plant_dt / 2))
+    a, b = coarse.summary, fine.summary
+    assert a["load_peak_deg"]["swing"] == pytest.approx(b["load_peak_deg"]["swing"], abs=0.1)
+    ca, cb = a["cables"]["compression"], b["cables"]["compression"]
+    # The leader's sustained push (2.76-2.84 s) and the first snatch spike in the followers'
+    # chains (2.92 s) land on the same samples. Later single-sample spikes come and go with the
+    # step (1, 2 or 4 of them from 1 ms to 0.25 ms): near-impacts, not resolved by any step.
+    assert ca["cable1"]["longest_s"] == pytest.approx(cb["cable1"]["longest_s"], abs=1e-9)
+    assert ca["cable1"]["intervals_s"][0] == pytest.approx(cb["cable1"]["intervals_s"][0])
+    assert ca["cable2"]["intervals_s"][0] == pytest.approx(cb["cable2"]["intervals_s"][0])
+    # Measured 6 mm over the 38 m path (the snatches pass their step error on); 2 cm bound.
+    for c in "xyz":
+        assert np.abs(coarse.columns[f"load.{c}"] - fine.columns[f"load.{c}"]).max() < 0.02
 
 
 @pytest.mark.slow

@@ -15,6 +15,7 @@ import json
 import re
 import tempfile
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 from slungload.derive import casadi_model, render, writing
@@ -230,39 +231,51 @@ def derive_targets(targets: list[str], root: Path | None = None, echo: bool = Tr
 
 
 def check_targets(targets: list[str], root: Path | None = None,
-                  models: Path | None = None) -> list[str]:
+                  models: Path | None = None,
+                  progress: Callable[[str], None] | None = None) -> list[str]:
     """Regenerate in memory and compare with the folders on disk; return problems with diffs.
 
     With every shipped target, also compare ``MANIFEST.json`` and the set of model folders
-    (a folder no target generates is an orphan).
+    (a folder no target generates is an orphan). ``progress`` gets one line per topology as
+    it is checked (``two_quad: up to date (3.1 s)``).
     """
     problems = []
     locks: dict[Path, dict[str, dict]] = {}
     for formation, dest in plan(targets, root, models, force=True):
-        files, _ = generate_files(formation)
-        locks.setdefault(dest, {})[formation.name] = json.loads(files["model.lock.json"])
-        folder = dest / formation.name
-        if not folder.is_dir():
-            problems.append(f"{formation.name}/ is missing from {dest}")
-            continue
-        present = {p.name for p in folder.iterdir()}
-        for name, text in sorted(files.items()):
-            path = folder / name
-            old = path.read_text(encoding="utf-8") if path.is_file() else ""
-            if old != text:
-                diff = difflib.unified_diff(old.splitlines(), text.splitlines(),
-                                            f"committed/{formation.name}/{name}",
-                                            f"regenerated/{formation.name}/{name}", lineterm="",
-                                            n=1)
-                lines = list(diff)
-                shown = "\n".join(lines[:40]) + ("\n..." if len(lines) > 40 else "")
-                problems.append(f"{formation.name}/{name} is stale:\n{shown}")
-        for extra in sorted(present - set(files) - {"__pycache__"}):
-            problems.append(f"{formation.name}/{extra} is no longer generated (delete it)")
+        start, before = time.perf_counter(), len(problems)
+        _check_folder(formation, dest, locks, problems)
+        if progress is not None:
+            verdict = "up to date" if len(problems) == before else "STALE"
+            progress(f"{formation.name}: {verdict} ({time.perf_counter() - start:.1f} s)")
     complete = sorted(set(targets)) == sorted(all_targets())
     for dest, expected in locks.items():
         problems += _check_manifest(dest, expected, complete and dest == (root or GENERATED))
     return problems
+
+
+def _check_folder(formation: Formation, dest: Path, locks: dict[Path, dict[str, dict]],
+                  problems: list[str]) -> None:
+    """Regenerate one formation in memory and append how its folder differs to ``problems``."""
+    files, _ = generate_files(formation)
+    locks.setdefault(dest, {})[formation.name] = json.loads(files["model.lock.json"])
+    folder = dest / formation.name
+    if not folder.is_dir():
+        problems.append(f"{formation.name}/ is missing from {dest}")
+        return
+    present = {p.name for p in folder.iterdir()}
+    for name, text in sorted(files.items()):
+        path = folder / name
+        old = path.read_text(encoding="utf-8") if path.is_file() else ""
+        if old != text:
+            diff = difflib.unified_diff(old.splitlines(), text.splitlines(),
+                                        f"committed/{formation.name}/{name}",
+                                        f"regenerated/{formation.name}/{name}", lineterm="",
+                                        n=1)
+            lines = list(diff)
+            shown = "\n".join(lines[:40]) + ("\n..." if len(lines) > 40 else "")
+            problems.append(f"{formation.name}/{name} is stale:\n{shown}")
+    for extra in sorted(present - set(files) - {"__pycache__"}):
+        problems.append(f"{formation.name}/{extra} is no longer generated (delete it)")
 
 
 def _check_manifest(root: Path, expected: dict[str, dict], complete: bool) -> list[str]:

@@ -2,6 +2,7 @@
 
 import hashlib
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -87,6 +88,19 @@ def test_check_reports_a_stale_file_with_the_fix_command(tmp_path):
                            "--out", str(tmp_path)], cwd=ROOT, capture_output=True, text=True)
     assert proc.returncode == 1
     assert "To fix run: slungload derive star:1" in proc.stderr
+    # One line per topology as it is checked, on stderr; --quiet leaves only the verdict.
+    assert re.search(r"^slungload: star1: STALE \(\d+\.\d s\)$", proc.stderr, re.M)
+    quiet = subprocess.run([sys.executable, "-m", "slungload.cli", "--quiet", "derive",
+                            "--check", "star:1", "--out", str(tmp_path)], cwd=ROOT,
+                           capture_output=True, text=True)
+    assert quiet.returncode == 1 and "slungload: star1:" not in quiet.stderr
+    assert "To fix run" in quiet.stderr
+    model.write_text(model.read_text().replace("NX,  NU", "NX, NU"))
+    fixed = subprocess.run([sys.executable, "-m", "slungload.cli", "derive", "--check",
+                            "star:1", "--out", str(tmp_path)], cwd=ROOT, capture_output=True,
+                           text=True)
+    assert fixed.returncode == 0, fixed.stderr
+    assert re.search(r"^slungload: star1: up to date \(\d+\.\d s\)$", fixed.stderr, re.M)
 
 
 def test_lock_records_spec_hash_and_file_hashes():

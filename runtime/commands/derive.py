@@ -43,7 +43,10 @@ def run(args: argparse.Namespace) -> int:
     if segments is not None and (args.check or args.all):
         raise UserError("--segments applies to named targets, not to --all or --check")
     if args.check:
-        problems = regen.check_targets(targets, args.out, args.models)
+        from slungload.feedback import stage
+
+        stage(f"checking {len(targets)} topologies (each is derived again in memory)")
+        problems = regen.check_targets(targets, args.out, args.models, progress=stage)
         skipped = [] if args.targets else regen.user_models(args.models)
         if skipped:
             print(f"not checked: your models {', '.join(skipped)} (derive them from their files "

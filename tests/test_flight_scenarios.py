@@ -1,5 +1,6 @@
 """Flight scenarios: the paper's two cases, an aggressive one, the guidance, bad files."""
 
+import dataclasses
 import math
 
 import numpy as np
@@ -208,3 +209,14 @@ def test_missing_files_and_names():
         load_scenario("nowhere/flight.toml")
     with pytest.raises(UserError, match="no such flight scenario.*paper-two-quad"):
         load_scenario("paper-four-quad")
+
+
+def test_summary_leader_profile_is_labelled():
+    """summary.json's leader profile names its columns and holds the scenario's knots."""
+    s = load_scenario("paper-two-quad")
+    profile = simulate(dataclasses.replace(s, duration=0.1)).summary["leader_profile"]
+    assert profile["columns"] == ["t_s", "vx_mps", "vy_mps", "vz_mps", "psi_deg"]
+    assert len(profile["rows"]) == len(s.leader.times)
+    assert all(len(r) == len(profile["columns"]) for r in profile["rows"])
+    np.testing.assert_allclose([r[0] for r in profile["rows"]], s.leader.times)
+    np.testing.assert_allclose([r[4] for r in profile["rows"]], np.degrees(s.leader.values[:, 3]))

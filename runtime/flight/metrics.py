@@ -71,6 +71,9 @@ from slungload.tension import (
     trajectory_columns,
 )
 
+PROFILE_COLUMNS = ("t_s", "vx_mps", "vy_mps", "vz_mps", "psi_deg")
+"""Columns of ``summary.json``'s ``leader_profile.rows``: time, world NED velocity, heading."""
+
 
 def _rotor_forces(q: QuadSetup, log: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Commanded and applied rotor thrusts and the saturation flags, ``(n, 4)`` each.
@@ -277,7 +280,8 @@ def summary(result: FlightResult, log: FlightLog, *, wall: float, setup: float,
         "control_rate_hz": s.control_rate,
         "plant_dt_s": s.plant_dt,
         "output_rate_hz": s.output_rate,
-        "leader_profile": s.leader.rows(),
+        # Labelled, so the rows read without the scenario format at hand.
+        "leader_profile": {"columns": list(PROFILE_COLUMNS), "rows": s.leader.rows()},
         "formation_error_m": formation,
         "lyapunov": lyapunov,
         "load_peak_deg": {k: deg(float(np.abs(cols[f"{L.root}.{k}"]).max()))

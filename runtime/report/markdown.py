@@ -275,7 +275,7 @@ def render(result: FlightResult, pictures: list[str], gif: str | None) -> str:
               + (" The paper's Figure 3 is lost; this profile is our design: it starts "
                  "abruptly enough to swing the load, climbs, moves along all three axes and "
                  "turns." if s.paper else ""), ""]
-    lines += [f"- {d}" for d in describe_profile(S["leader_profile"])] + [""]
+    lines += [f"- {d}" for d in describe_profile(S["leader_profile"]["rows"])] + [""]
     lines += validity.cables(result) + validity.lyapunov(result)
     lines += _comparison(result)
     lines += _metrics(result)

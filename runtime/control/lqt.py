@@ -113,6 +113,11 @@ def lqt_design(
     LQTGains
         ``K`` and ``Kz`` such that ``u = K x + Kz z``.
 
+    Raises
+    ------
+    ValueError
+        When the closed loop ``A + B K`` is not stable by a margin (a degenerate plant).
+
     """
     A, B, C = (np.atleast_2d(np.asarray(M, dtype=float)) for M in (A, B, C))
     Q, R = _spd(Q, "Q"), _spd(R, "R")
@@ -121,6 +126,13 @@ def lqt_design(
     E = B @ Rinv_Bt
     W = C.T @ Q
     K = -Rinv_Bt @ P
+    closed = A + B @ K
+    slowest = float(np.linalg.eigvals(closed).real.max())
+    # The Riccati solution makes A + B K Hurwitz; an eigenvalue within 1e-9 of the closed
+    # loop's scale of the imaginary axis is marginal in double precision (a degenerate plant,
+    # such as a 1 ug quadrotor, gets -7e-7 against a scale of 1e5), and its Kz is meaningless.
+    if not slowest < -1e-9 * max(1.0, float(np.linalg.norm(closed, 2))):
+        raise ValueError(f"the closed loop is not stable (slowest eigenvalue {slowest:.3g} 1/s)")
     # [P E - A^T] = -(A + B K)^T is invertible because the closed loop is Hurwitz.
     Kz = Rinv_Bt @ np.linalg.solve(P @ E - A.T, W)
     return LQTGains(K=K, Kz=Kz, A=A, B=B, C=C)

@@ -29,7 +29,6 @@ No output depends on the input, so ``D = 0``.
 
 from __future__ import annotations
 
-import json
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -38,8 +37,8 @@ from typing import Any
 
 import numpy as np
 
+from slungload import modes as _modes
 from slungload.derive.errors import UserError
-from slungload.files import atomic_write
 from slungload.model.core import Model
 from slungload.rotation import quat_conj, quat_exp, quat_log, quat_mul, quat_right_jacobian
 from slungload.trim import Trim
@@ -128,6 +127,12 @@ class Linearization:
         Trim velocity (world NED) [m/s].
     heading : float
         Trim yaw of every body [rad].
+    x_trim_names, param_names : tuple of str
+        Names of the full state and of the parameters (the model's layout).
+    trim_residual : float
+        Largest acceleration left at the trim (m/s^2, rad/s^2).
+    overrides : dict
+        Parameters set away from the model's defaults (name to value), as given.
     """
 
     model: str
@@ -143,6 +148,32 @@ class Linearization:
     params: np.ndarray
     velocity: np.ndarray = field(default_factory=lambda: np.zeros(3))
     heading: float = 0.0
+    x_trim_names: tuple[str, ...] = ()
+    param_names: tuple[str, ...] = ()
+    trim_residual: float = float("nan")
+    overrides: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def trim_kind(self) -> str:
+        """``hover`` (zero velocity) or ``level``."""
+        return "hover" if not np.any(self.velocity) else "level"
+
+    def modes(self) -> list[_modes.Mode]:
+        """The modes of ``A`` with the rotor inputs' PBH test (:func:`slungload.modes.analyse`).
+
+        Needs the full minimal state (the model's ``state_names``) and rotor inputs in ``B``.
+        """
+        cols = _modes.rotor_columns(self.input_names)
+        return _modes.analyse(self.A, self.B[:, cols], self.state_names)
+
+    def describe(self) -> list[str]:
+        """The mode summary in words (:func:`slungload.modes.describe`), a few lines."""
+        return _modes.describe(self.modes(), self._trim_words())
+
+    def _trim_words(self) -> str:
+        if self.trim_kind == "hover":
+            return "hover"
+        return f"level flight at {[round(float(v), 6) for v in self.velocity]} m/s"
 
     def statespace(self) -> Any:
         """A python-control ``StateSpace`` with the state, input and output names.
@@ -160,12 +191,27 @@ class Linearization:
                           name=self.model)
 
     def as_dict(self) -> dict[str, Any]:
-        """Everything as plain arrays, lists and numbers (the export layout)."""
+        """Everything as plain arrays, lists and numbers (the export layout).
+
+        Besides the matrices and names: the trim (``x_trim`` over ``x_trim_names``, ``u_trim``
+        over ``input_names``, ``velocity``, ``heading``, ``trim_residual``), the parameters
+        (``params`` over ``param_names``), the overrides (``override_names``,
+        ``override_values``), the modes as parallel ``mode_*`` lists
+        (:func:`slungload.modes.to_columns`) and ``mode_summary`` (the lines of
+        :meth:`describe`).
+        """
+        modes = self.modes()
         return {"model": self.model, "A": self.A, "B": self.B, "C": self.C, "D": self.D,
                 "state_names": list(self.state_names), "input_names": list(self.input_names),
                 "output_names": list(self.output_names), "x_trim": self.x_trim,
-                "u_trim": self.u_trim, "params": self.params, "velocity": self.velocity,
-                "heading": self.heading}
+                "x_trim_names": list(self.x_trim_names), "u_trim": self.u_trim,
+                "params": self.params, "param_names": list(self.param_names),
+                "velocity": self.velocity, "heading": self.heading,
+                "trim_residual": self.trim_residual,
+                "override_names": list(self.overrides),
+                "override_values": np.array(list(self.overrides.values()), dtype=float),
+                **_modes.to_columns(modes),
+                "mode_summary": _modes.describe(modes, self._trim_words())}
 
     def save(self, path: str | os.PathLike, fmt: str | None = None) -> Path:
         """Write to ``path`` as ``npz``, ``mat`` or ``json`` (default: from the suffix)."""
@@ -247,7 +293,8 @@ def _output_rows(model: Model, x: np.ndarray, params: np.ndarray,
     return C
 
 
-def linearize(model: Model, trim: Trim, *, outputs: Sequence[str] | None = None) -> Linearization:
+def linearize(model: Model, trim: Trim, *, outputs: Sequence[str] | None = None,
+              overrides: dict[str, float] | None = None) -> Linearization:
     """Linearize the full model around a trim in minimal local coordinates.
 
     Parameters
@@ -259,6 +306,8 @@ def linearize(model: Model, trim: Trim, *, outputs: Sequence[str] | None = None)
         result is the local linear model without the drift term).
     outputs : sequence of str, optional
         Output names (module docstring); default the full minimal state (``C = I``).
+    overrides : dict, optional
+        The parameter overrides ``trim.params`` was made with, to record (name to value).
 
     Returns
     -------
@@ -283,93 +332,21 @@ def linearize(model: Model, trim: Trim, *, outputs: Sequence[str] | None = None)
     D = np.zeros((len(out), L.nu))
     return Linearization(L.name, A, B, C, D, names, tuple(L.input_names), out, x.copy(),
                          u.copy(), np.asarray(p, dtype=float).copy(), trim.velocity.copy(),
-                         trim.heading)
+                         trim.heading, tuple(L.state_names), tuple(L.param_names),
+                         float(trim.residual), {k: float(v) for k, v in (overrides or {}).items()})
 
 
-# --- files -----------------------------------------------------------------------------------
-
-def _format_of(path: Path, fmt: str | None) -> str:
-    fmt = fmt or path.suffix.lstrip(".").lower()
-    if fmt not in FORMATS:
-        raise UserError(f"unknown format {fmt!r} for {path}; choose one of "
-                        f"{', '.join(FORMATS)} (or name the file .npz, .mat or .json)")
-    return fmt
-
-
-def _atomic_write(path: Path, write: Any, suffix: str) -> None:
-    atomic_write(path, write, suffix)
-
+# --- files (slungload.linearization_io) -----------------------------------------------------
 
 def save(lin: Linearization, path: str | os.PathLike, fmt: str | None = None) -> Path:
-    """Write a linearization as ``npz``, ``mat`` (MATLAB/Octave) or ``json``, atomically.
+    """Write as ``npz``, ``mat`` or ``json``: :func:`slungload.linearization_io.save`."""
+    from slungload.linearization_io import save as _save
 
-    Every format holds ``A``, ``B``, ``C``, ``D``, ``state_names``, ``input_names``,
-    ``output_names``, ``x_trim``, ``u_trim``, ``params``, ``velocity``, ``heading`` and
-    ``model``; in ``.mat`` the names are cell arrays of strings.
-    """
-    path = Path(path)
-    fmt = _format_of(path, fmt)
-    data = lin.as_dict()
-    if fmt == "npz":
-        arrays = {k: (np.array(v, dtype=str) if isinstance(v, list | str) else np.asarray(v))
-                  for k, v in data.items()}
-
-        def write(tmp: str) -> None:
-            with open(tmp, "wb") as fh:
-                np.savez(fh, **arrays)
-
-        _atomic_write(path, write, ".npz")
-    elif fmt == "mat":
-        import scipy.io
-
-        mdict = {}
-        for k, v in data.items():
-            if isinstance(v, list):
-                cell = np.empty((len(v), 1), dtype=object)
-                cell[:, 0] = v
-                mdict[k] = cell
-            else:
-                mdict[k] = v
-        _atomic_write(path, lambda tmp: scipy.io.savemat(tmp, mdict, do_compression=True),
-                      ".mat")
-    else:
-        from slungload.output import write_json
-
-        write_json(path, data)
-    return path
+    return _save(lin, path, fmt)
 
 
 def load(path: str | os.PathLike) -> Linearization:
-    """Read a file written by :func:`save` (format from the suffix)."""
-    path = Path(path)
-    fmt = _format_of(path, None)
-    if not path.is_file():
-        raise UserError(f"no such file: {path}")
-    if fmt == "npz":
-        with np.load(path, allow_pickle=False) as f:
-            d = {k: f[k] for k in f.files}
-        names = {k: tuple(str(s) for s in d[k]) for k in
-                 ("state_names", "input_names", "output_names")}
-        model, heading = str(d["model"]), float(d["heading"])
-    elif fmt == "mat":
-        import scipy.io
+    """Read a file written by :func:`save`; see :func:`slungload.linearization_io.load`."""
+    from slungload.linearization_io import load as _load
 
-        d = scipy.io.loadmat(path)
-        names = {k: tuple(str(np.ravel(c)[0]) for c in np.ravel(d[k])) for k in
-                 ("state_names", "input_names", "output_names")}
-        model, heading = str(np.ravel(d["model"])[0]), float(np.ravel(d["heading"])[0])
-    else:
-        d = json.loads(path.read_text())
-        names = {k: tuple(d[k]) for k in ("state_names", "input_names", "output_names")}
-        model, heading = d["model"], float(d["heading"])
-
-    def arr(k: str, ndim: int) -> np.ndarray:
-        a = np.asarray(d[k], dtype=float)
-        return a.reshape(-1) if ndim == 1 else a.reshape(a.shape[0], -1) if a.size else a
-
-    nz, nu, ny = (len(names[k]) for k in ("state_names", "input_names", "output_names"))
-    return Linearization(model, arr("A", 2).reshape(nz, nz), arr("B", 2).reshape(nz, nu),
-                         arr("C", 2).reshape(ny, nz), arr("D", 2).reshape(ny, nu),
-                         names["state_names"], names["input_names"], names["output_names"],
-                         arr("x_trim", 1), arr("u_trim", 1), arr("params", 1),
-                         arr("velocity", 1), heading)
+    return _load(path)

@@ -35,20 +35,32 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
     p.add_argument("--out", required=True, type=Path, metavar="FILE", help="file to write")
     p.add_argument("--backend", choices=BACKENDS, default="c",
                    help="model backend for the Jacobians (default c)")
+    add_override_arguments(p)
     p.set_defaults(run=run)
 
 
-def run(args: argparse.Namespace) -> int:
-    """Trim, linearize and write the file; print a one-line summary."""
-    import numpy as np
+def add_override_arguments(p: argparse.ArgumentParser) -> None:
+    """``--set KEY=VALUE`` (repeatable) and ``--params FILE`` (also used by ``simulate``)."""
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", dest="set",
+                   help="override a model parameter, e.g. load.mass=0.3 or cable1.length=1.5 "
+                   "(repeatable; keys are the model's parameter names: g, <body>.mass, "
+                   "<body>.Ixx..Iyz, <cable>.length, <quad>.kx..kz, <body>.<point>.x..z)")
+    p.add_argument("--params", type=Path, default=None, metavar="FILE.toml",
+                   help="a TOML table of parameter overrides with the same keys "
+                   "(\"load.mass\" = 0.3); --set wins over it")
 
+
+def run(args: argparse.Namespace) -> int:
+    """Trim, linearize and write the file; print the trim and the modes in words."""
     from slungload.files import check_output_file
     from slungload.linearize import FORMATS, linearize, save
     from slungload.model.core import load_model
+    from slungload.overrides import check, from_args
     from slungload.scenarios.open_loop import resolve_topology
     from slungload.trim import parse_trim, solve_trim
 
     velocity = parse_trim(args.trim)
+    overrides = from_args(args.set, args.params)
     try:
         heading = math.radians(float(args.heading))
     except ValueError:
@@ -63,17 +75,24 @@ def run(args: argparse.Namespace) -> int:
     # A formation file is matched by its spec hash (derived if needed), never by its name.
     name, root = resolve_topology(args.topology, args.topology)
     model = load_model(name, args.backend, root)
-    trim = solve_trim(model, velocity, heading=heading)
+    params = check(model, overrides)
+    trim = solve_trim(model, velocity, params, heading=heading)
     outputs = None
     if args.outputs is not None:
         outputs = [s.strip() for s in args.outputs.split(",") if s.strip()]
         if not outputs:
             raise UserError("--outputs: give at least one output name")
-    lin = linearize(model, trim, outputs=outputs)
+    lin = linearize(model, trim, outputs=outputs, overrides=overrides.values)
     path = save(lin, args.out, fmt)
-    eig = np.linalg.eigvals(lin.A)
-    print(f"{model.layout.name}: {trim.kind} trim at {[float(v) for v in trim.velocity]} m/s "
-          f"(residual {trim.residual:.2g}); A {lin.A.shape[0]}x{lin.A.shape[1]}, "
-          f"B {lin.B.shape[0]}x{lin.B.shape[1]}, C {lin.C.shape[0]}x{lin.C.shape[1]}; "
-          f"max Re(eig A) {eig.real.max():.4g}; wrote {path}")
+    L = model.layout
+    thrust = sum(trim.u[L.input_index(f"{q}.thrust")] for q in L.quadrotors)
+    changed = ", ".join(f"{k}={v:g}" for k, v in overrides.values.items())
+    print(f"{L.name}: {trim.kind} trim at {[float(v) for v in trim.velocity]} m/s "
+          f"(residual {trim.residual:.2g}, total thrust {thrust:.4g} N"
+          + (f"; parameters {changed}" if changed else "") + f"); A {lin.A.shape[0]}x"
+          f"{lin.A.shape[1]}, B {lin.B.shape[0]}x{lin.B.shape[1]}, C {lin.C.shape[0]}x"
+          f"{lin.C.shape[1]}")
+    for line in lin.describe():
+        print(line)
+    print(f"wrote {path}")
     return 0

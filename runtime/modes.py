@@ -18,7 +18,9 @@ mode stands for itself and its conjugate.  Each mode is
   the external forces of the model are disturbances, not actuators.  The lost rank is the number
   of singular values below ``RANK_TOL * ||[A, B]||``; the left singular vectors of those
   singular values (``w^H A = lam w^H``, ``w^H B = 0``: a combination of states that evolves as
-  ``exp(lam t)`` whatever the inputs do) name the uncontrollable states, weighted as above.
+  ``exp(lam t)`` whatever the inputs do) name the uncontrollable states, every state by name
+  (a free spin is its rate: ``cable1.wz``), rates weighted by ``max(|lam|, 1 1/s)``, the
+  covector form of the scaling above.
 
 Tolerances
 ----------
@@ -174,7 +176,11 @@ def analyse(A: np.ndarray, B: np.ndarray, state_names: Sequence[str]) -> list[Mo
         lost = int(np.sum(s < RANK_TOL * scale))
         hidden: tuple[str, ...] = ()
         if lost:
-            W = U[:, n - lost:]
+            # Left vectors act on states: in the scaled coordinates (q, v / r) of
+            # _coordinate_weights their rate components scale by r instead.
+            W = U[:, n - lost:].copy()
+            W[n // 2:] *= max(abs(lam), 1.0)
+            W, _ = np.linalg.qr(W)
             hidden = _named(np.sqrt(np.sum(np.abs(W) ** 2, axis=1)), state_names)
         kind = ("unstable" if lam.real > radius else "marginal" if lam.real >= -radius
                 else "stable")

@@ -47,8 +47,9 @@ import scipy.io
 import sympy as sp
 from conftest import model, random_state
 
+from slungload import linearization_io as lio
 from slungload import linearize as lz
-from slungload import trim
+from slungload import modes, trim
 from slungload.cli import main
 from slungload.control.formation_lqr import (
     controllable_subspace,
@@ -225,8 +226,26 @@ def test_export_round_trip(fmt, tmp_path):
     back = lz.load(path)
     for key in ("A", "B", "C", "D", "x_trim", "u_trim", "params", "velocity"):
         np.testing.assert_array_equal(getattr(back, key), getattr(lin, key), err_msg=key)
-    for key in ("state_names", "input_names", "output_names", "model", "heading"):
+    for key in ("state_names", "input_names", "output_names", "model", "heading",
+                "x_trim_names", "param_names", "trim_residual", "overrides"):
         assert getattr(back, key) == getattr(lin, key), key
+    # The names are the model's, one per value.
+    assert back.param_names == m.layout.param_names and len(back.params) == len(m.default_params)
+    assert back.x_trim_names == m.layout.state_names and len(back.x_trim) == m.layout.nx
+    # The mode table and its words come back as written.
+    raw = lio.read(path)
+    assert modes.from_columns(raw) == lin.modes()
+    assert raw["mode_summary"] == lin.describe()
+
+
+@pytest.mark.parametrize("fmt", ["npz", "mat", "json"])
+def test_export_records_overrides(fmt, tmp_path):
+    m = model("two_quad")
+    lin = lz.linearize(m, trim.hover(m, m.param_vector({"load.mass": 0.3, "cable2.length": 1.5})),
+                       overrides={"load.mass": 0.3, "cable2.length": 1.5})
+    back = lz.load(lin.save(tmp_path / f"o.{fmt}"))
+    assert back.overrides == {"load.mass": 0.3, "cable2.length": 1.5}
+    assert back.params[back.param_names.index("load.mass")] == 0.3
 
 
 def test_mat_file_is_plain_matlab(tmp_path):
@@ -239,6 +258,11 @@ def test_mat_file_is_plain_matlab(tmp_path):
     assert d["A"].dtype == np.float64 and d["B"].shape == lin.B.shape
     assert d["state_names"].shape == (len(lin.state_names), 1)
     assert [str(c[0][0]) for c in d["state_names"]] == list(lin.state_names)
+    # Parameter and trim names are cell arrays of char arrays too, beside their values.
+    for names, values in (("param_names", "params"), ("x_trim_names", "x_trim")):
+        assert d[names].shape == (d[values].size, 1) and d[names].dtype == object
+    assert [str(c[0][0]) for c in d["param_names"]] == list(m.layout.param_names)
+    assert d["mode_kind"].shape == (d["mode_real"].size, 1)
 
 
 def test_statespace():
@@ -582,3 +606,187 @@ def test_relabelling_quadrotors_permutes_a_and_b(name):
             bad[c] = c
         T2, _ = _symmetry_maps(m, bad, R)
         assert np.abs(T2 @ lin.A - lin.A @ T2).max() > 1e-3 * np.abs(lin.A).max()
+
+
+# --------------------------------------------------------------------------------------------
+# 7. The mode summary: unstable and marginal modes named, PBH controllability
+# --------------------------------------------------------------------------------------------
+def test_mode_summary_two_quad_hover():
+    """Every eigenvalue of A lands in exactly one mode of the right kind; each unstable mode
+    names first the coordinate its own eigenvector (from an independent eig) moves most; the
+    uncontrollable modes are the free spins of section 5, at eigenvalue 0."""
+    m = model("two_quad")
+    lin = lz.linearize(m, trim.hover(m))
+    ms = lin.modes()
+    ev, vecs = np.linalg.eig(lin.A)
+    tol = modes.MARGINAL_TOL * np.linalg.norm(lin.A, 2)
+    # Multiplicities count each sign of the imaginary part once: pairs count twice.
+    assert sum(k.multiplicity * (2 if k.eigenvalue.imag else 1) for k in ms) == len(ev)
+    for kind, inside in (("unstable", ev.real > tol), ("marginal", abs(ev.real) <= tol),
+                         ("stable", ev.real < -tol)):
+        counted = sum(k.multiplicity * (2 if k.eigenvalue.imag else 1) for k in ms
+                      if k.kind == kind)
+        assert counted == inside.sum(), kind
+    unstable = [k for k in ms if k.kind == "unstable"]
+    assert unstable and unstable[0].eigenvalue.real == pytest.approx(ev.real.max(), rel=1e-9)
+    nq = len(lin.state_names) // 2
+    for mode in unstable:
+        if mode.multiplicity > 1:
+            continue  # a repeated eigenvalue has no single eigenvector to compare with
+        j = int(np.argmin(abs(ev - mode.eigenvalue)))
+        v = vecs[:, j]
+        # The rates of an eigenvector are lam times its coordinates: coordinates decide.
+        assert lin.state_names[int(np.argmax(abs(v[:nq])))] == mode.states[0]
+        assert all(n in lin.state_names[:nq] for n in mode.states)
+    hidden = {n for k in ms for n in k.uncontrollable_states}
+    assert hidden == {f"{b}.w{a}" for b, a in EXPECTED_SPINS["two_quad"].items()}
+    assert all(k.eigenvalue == 0 for k in ms if k.uncontrollable)
+    words = "\n".join(lin.describe())
+    assert words.startswith("open-loop hover is unstable")
+    assert f"{ev.real.max():+.3g} 1/s ({', '.join(unstable[0].states[:modes.SHOWN])}" in words
+    assert "uncontrollable from the rotors: 3 at 0 1/s" in words
+
+
+def _oscillator(omega, zeta):
+    return np.array([[0.0, 1.0], [-omega**2, -2 * zeta * omega]])
+
+
+def _interleave(blocks):
+    """Block-diagonal of (q, v) pairs, reordered to all q first, then all v (our layout)."""
+    n = len(blocks)
+    A = np.zeros((2 * n, 2 * n))
+    for i, b in enumerate(blocks):
+        idx = [i, n + i]
+        A[np.ix_(idx, idx)] = b
+    return A
+
+
+def test_pbh_flags_a_mode_made_uncontrollable():
+    """Three oscillators, one unstable (negative damping) and two with the same frequency (a
+    repeated eigenvalue).  The input drives the unstable one and only the sum of the twins: the
+    twins' difference is uncontrollable, found at their eigenvalue with rank loss 1, named by
+    both twins; a weak but real input (1e-3) is not mistaken for none, nor is rounding noise
+    (1e-13 on A) mistaken for an input.  (Measured smallest singular values, relative to
+    ||[A, B]||: 1e-16 for the hidden difference, 7.5e-5 for the weakly driven mode; RANK_TOL =
+    1e-7 sits between.)"""
+    names = ["p.x", "t1.x", "t2.x", "p.vx", "t1.vx", "t2.vx"]
+    A = _interleave([_oscillator(1.0, -0.2), _oscillator(3.0, 0.1), _oscillator(3.0, 0.1)])
+    B = np.zeros((6, 1))
+    B[3, 0] = 1e-3  # weak, but it reaches the unstable mode
+    B[4, 0] = B[5, 0] = 1.0  # the twins' sum
+    rng = np.random.default_rng(1)
+    A_noisy = A + 1e-13 * rng.standard_normal(A.shape)
+    for AA in (A, A_noisy):
+        ms = modes.analyse(AA, B, names)
+        unstable = [k for k in ms if k.kind == "unstable"]
+        assert len(unstable) == 1 and unstable[0].uncontrollable == 0
+        assert unstable[0].eigenvalue.real == pytest.approx(0.2, rel=1e-9)
+        assert unstable[0].states == ("p.x",)
+        hidden = [k for k in ms if k.uncontrollable]
+        assert len(hidden) == 1 and hidden[0].uncontrollable == 1
+        assert hidden[0].eigenvalue == pytest.approx(complex(-0.3, 3 * math.sqrt(0.99)),
+                                                     rel=1e-9)
+        assert set(hidden[0].uncontrollable_states) == {"t1.x", "t1.vx", "t2.x", "t2.vx"}
+        assert hidden[0].multiplicity == 2 and set(hidden[0].states) == {"t1.x", "t2.x"}
+    # One input cannot steer two identical independent oscillators: driving t1 alone hides t2.
+    B1 = B.copy()
+    B1[5, 0] = 0.0
+    (hidden,) = [k for k in modes.analyse(A, B1, names) if k.uncontrollable]
+    assert set(hidden.uncontrollable_states) == {"t2.x", "t2.vx"}
+    # A second input on t2 makes every mode controllable.
+    B2 = np.hstack([B1, np.eye(6)[:, [5]]])
+    assert not any(k.uncontrollable for k in modes.analyse(A, B2, names))
+
+
+def test_pbh_finds_a_hidden_jordan_block():
+    """Two double integrators (position, velocity): a defective eigenvalue 0 twice.  Forcing
+    their sum leaves the difference's velocity uncontrollable (rank loss 1) and marginal."""
+    names = ["a.x", "b.x", "a.vx", "b.vx"]
+    A = _interleave([np.array([[0.0, 1.0], [0.0, 0.0]])] * 2)
+    B = np.array([[0.0], [0.0], [1.0], [1.0]])
+    (mode,) = modes.analyse(A, B, names)
+    assert mode.kind == "marginal" and mode.multiplicity == 4 and mode.uncontrollable == 1
+    assert set(mode.uncontrollable_states) == {"a.vx", "b.vx"}
+    words = modes.describe([mode])
+    assert words[0] == "open-loop hover is marginally stable (no eigenvalue with Re > 0)"
+    assert words[-1] == "uncontrollable from the rotors: 1 at 0 1/s (a.vx, b.vx)"
+
+
+# --------------------------------------------------------------------------------------------
+# 8. Parameter overrides on the command line
+# --------------------------------------------------------------------------------------------
+def _total_thrust(lin):
+    return sum(lin.u_trim[lin.input_names.index(n)] for n in lin.input_names
+               if n.endswith(".thrust"))
+
+
+def test_cli_set_load_mass_scales_the_hover_thrust(tmp_path, capsys):
+    """Hover carries the whole weight: total thrust = g * total mass, so setting the load mass
+    from 0.2 to 0.3 kg scales it by (M + 0.1) / M exactly (M the total mass), and the file
+    records the override and the parameter vector it used."""
+    m = model("two_quad")
+    p = dict(zip(m.layout.param_names, m.default_params, strict=True))
+    total = sum(p[f"{b}.mass"] for b in m.layout.bodies)
+    runs = {}
+    for tag, extra in (("default", []), ("heavy", ["--set", "load.mass=0.3"])):
+        out = tmp_path / f"{tag}.json"
+        assert main(["linearize", "two_quad", "--backend", "numpy", "--out", str(out),
+                     *extra]) == 0
+        runs[tag] = (lz.load(out), capsys.readouterr().out)
+    (base, _), (heavy, printed) = runs["default"], runs["heavy"]
+    ratio = (total - p["load.mass"] + 0.3) / total
+    assert _total_thrust(heavy) / _total_thrust(base) == pytest.approx(ratio, rel=1e-9)
+    assert _total_thrust(base) == pytest.approx(p["g"] * total, rel=1e-9)
+    assert heavy.overrides == {"load.mass": 0.3}
+    assert heavy.params[heavy.param_names.index("load.mass")] == 0.3
+    assert not np.allclose(heavy.A, base.A)  # the linearization changed with it
+    assert "parameters load.mass=0.3" in printed and "open-loop hover is unstable" in printed
+
+
+def test_cli_params_file_and_set(tmp_path):
+    """--params reads quoted keys, dotted keys and tables alike; --set wins over the file."""
+    f = tmp_path / "p.toml"
+    f.write_text('"load.mass" = 0.25\ncable1.length = 1.2\n[quad1]\nmass = 0.7\n')
+    out = tmp_path / "o.npz"
+    assert main(["linearize", "two_quad", "--backend", "numpy", "--out", str(out),
+                 "--params", str(f), "--set", "quad1.mass=0.8"]) == 0
+    lin = lz.load(out)
+    assert lin.overrides == {"load.mass": 0.25, "cable1.length": 1.2, "quad1.mass": 0.8}
+    value = dict(zip(lin.param_names, lin.params, strict=True))
+    assert (value["load.mass"], value["cable1.length"], value["quad1.mass"]) == (0.25, 1.2, 0.8)
+
+
+@pytest.mark.parametrize("argv,expected", [
+    (["--set", "load.mas=0.3"], ["--set: ", "unknown parameter 'load.mas'",
+                                 "did you mean load.mass?", "load.{mass, Ixx", "cable1.{"]),
+    (["--set", "load.mass=heavy"], ["--set: load.mass: 'heavy' is not a number"]),
+    (["--set", "load.mass=nan"], ["--set: load.mass: expected a finite number"]),
+    (["--set", "load.mass=-0.3"], ["--set: load.mass=-0.3: ", "mass must be positive"]),
+    (["--set", "cable2.length=0"], ["--set: cable2.length=0: ", "length must be positive"]),
+    (["--set", "load.mass"], ["--set: expected KEY=VALUE"]),
+    (["--params", "missing.toml"], ["--params missing.toml: file not found"]),
+])
+def test_cli_override_errors(argv, expected, tmp_path, capsys, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    out = tmp_path / "x.npz"
+    assert main(["linearize", "two_quad", "--backend", "numpy", "--out", str(out), *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert "\n" not in err and "Traceback" not in err
+    for text in expected:
+        assert text in err
+    assert not out.exists()
+
+
+def test_cli_params_file_errors(tmp_path, capsys):
+    f = tmp_path / "p.toml"
+    for body, expected in (('load.mass = "x"', "load.mass: expected a number"),
+                           ("load.mass = -1", "load.mass: mass must be positive"),
+                           ("[parameters]\nload.mass = 1", "unknown parameter "
+                            "'parameters.load.mass'")):
+        f.write_text(body)
+        out = tmp_path / "x.npz"
+        assert main(["linearize", "two_quad", "--backend", "numpy", "--out", str(out),
+                     "--params", str(f)]) == 2
+        err = capsys.readouterr().err.strip()
+        assert err.startswith(f"slungload: error: --params {f}: ") and expected in err, err
+        assert "\n" not in err and not out.exists()

@@ -5,6 +5,37 @@ from __future__ import annotations
 import argparse
 import time
 from pathlib import Path
+from typing import Any
+
+from slungload.commands.linearize import add_override_arguments
+
+_BUILTINS = "\x00builtins\x00"
+"""Stands in the epilog for the list of shipped scenarios, read only when --help is shown."""
+
+
+def builtin_listing() -> str:
+    """The shipped flights and open-loop scenarios, one per line, with their descriptions."""
+    from slungload.derive import validation as val
+    from slungload.scenarios.flight import SCENARIO_DIR
+
+    flights, open_loop = [], []
+    for path in sorted(SCENARIO_DIR.glob("*.toml")):
+        if path.name.endswith(".sweep.toml"):
+            continue  # sweeps run with `slungload sweep`
+        try:
+            raw = val.read_toml(path)
+        except Exception:  # a broken shipped file must not break --help
+            continue
+        line = f"  {path.stem:<28} {str(raw.get('description', '')).strip()}".rstrip()
+        (flights if "leader" in raw or "guidance" in raw else open_loop).append(line)
+    return "\n".join(["built-in flights (closed loop, LQT + Lyapunov guidance):", *flights, "",
+                      "built-in open-loop scenarios:", *open_loop, "",
+                      "Each is a file in " + str(SCENARIO_DIR) + "; copy one to make your own."])
+
+
+class _HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    def add_text(self, text: str | None) -> None:
+        super().add_text(builtin_listing() if text == _BUILTINS else text)
 
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
@@ -12,22 +43,72 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser("simulate", help="simulate a scenario and write its outputs",
                        description="Simulate a scenario (a built-in name such as paper-two-quad, "
                        "or a TOML file) and write trajectory.csv, summary.json and, for "
-                       "formation flights, figures, an animation and report.md.")
-    p.add_argument("scenario", help="scenario file or built-in flight name")
+                       "formation flights, figures, an animation and report.md.",
+                       epilog=_BUILTINS, formatter_class=_HelpFormatter)
+    p.add_argument("scenario", help="scenario file or built-in name (listed below)")
     p.add_argument("--out", type=Path, required=True, help="output folder")
     p.add_argument("--backend", choices=("numpy", "casadi", "c"), default=None,
                    help="override the scenario's backend")
     p.add_argument("--no-figures", action="store_true",
                    help="flights: skip the PNG figures and the GIF (most of a flight's time)")
+    add_override_arguments(p)
     p.set_defaults(run=run)
+
+
+def _open_loop_path(name: str) -> str:
+    """A shipped open-loop scenario given by name (``open-loop-swing``), else ``name``."""
+    from slungload.scenarios.flight import SCENARIO_DIR
+
+    builtin = SCENARIO_DIR / f"{name}.toml"
+    if not Path(name).exists() and "/" not in name and builtin.is_file():
+        return str(builtin)
+    return name
+
+
+def overridden_flight(scenario: Any, overrides: Any) -> Any:
+    """``scenario`` (a FlightScenario) with ``overrides`` merged into its parameters, checked.
+
+    The plant, the trim thrusts and the LQT design all read ``scenario.parameters``
+    (:func:`slungload.flight.setup.prepare`), so the controller is designed at the new values.
+    """
+    from dataclasses import replace
+
+    from slungload.model.core import load_model
+    from slungload.overrides import check
+
+    check(load_model(scenario.topology, "numpy"), overrides, scenario.parameters,
+          scenario.source, "parameters")
+    return replace(scenario, parameters={**scenario.parameters, **overrides.values})
+
+
+def _fly(scenario: Any, out: Path, backend: str, figures: bool,
+         overrides: dict[str, Any]) -> dict[str, Any]:
+    """``run_flight`` of an already loaded (and overridden) scenario, recording the overrides."""
+    from slungload.feedback import stage
+    from slungload.flight import fly_comparison, simulate, write_outputs
+    from slungload.flight.outputs import warn_compression
+
+    stage(f"flying {scenario.name} ({scenario.duration:g} s simulated, {scenario.topology}, "
+          f"{scenario.controller.upper()}) with {', '.join(overrides)} overridden")
+    result = simulate(scenario, backend=backend, progress=True)
+    warn_compression(result.summary)
+    if scenario.compare:
+        stage(f"flying the controller comparison ({', '.join(scenario.compare).upper()})")
+        fly_comparison(result, progress=True)
+    result.summary["overrides"] = overrides
+    write_outputs(result, out, figures=figures, animation=figures)
+    return result.summary
 
 
 def run(args: argparse.Namespace) -> int:
     """Run the scenario into a staging folder that replaces ``--out`` only when complete."""
     from slungload.feedback import stage
     from slungload.files import json_text, staged_output
+    from slungload.model.core import load_model
+    from slungload.overrides import check, from_args
 
     start = time.perf_counter()
+    overrides = from_args(args.set, args.params)
 
     try:
         from slungload.scenarios import flight
@@ -36,17 +117,30 @@ def run(args: argparse.Namespace) -> int:
     if flight is not None and flight.is_flight_scenario(args.scenario):
         from slungload.flight import run_flight
 
-        # Validate the file before touching --out (run_flight loads it again: it is cheap).
-        flight.load_scenario(args.scenario)
-        with staged_output(args.out) as folder:
-            summary = run_flight(args.scenario, folder, backend=args.backend or "c",
-                                 figures=not args.no_figures, animation=not args.no_figures)
+        # Validate the file (and the overrides) before touching --out.
+        scenario = flight.load_scenario(args.scenario)
+        if not overrides:
+            with staged_output(args.out) as folder:
+                summary = run_flight(args.scenario, folder, backend=args.backend or "c",
+                                     figures=not args.no_figures,
+                                     animation=not args.no_figures)
+        else:
+            scenario = overridden_flight(scenario, overrides)
+            with staged_output(args.out) as folder:
+                summary = _fly(scenario, folder, args.backend or "c", not args.no_figures,
+                               overrides.record())
     else:
-        from slungload.scenarios.open_loop import load_scenario, run_scenario
+        from slungload.scenarios.open_loop import load_scenario, resolve_topology, run_scenario
 
-        scenario = load_scenario(args.scenario)
+        scenario = load_scenario(_open_loop_path(args.scenario))
         if args.backend:
             scenario.backend = args.backend
+        if overrides:
+            name, root = resolve_topology(scenario.topology, scenario.source)
+            check(load_model(name, "numpy", root), overrides, scenario.params,
+                  scenario.source, "params")
+            scenario.params = {**scenario.params, **overrides.values}
+            scenario.overrides = overrides.record()
         with staged_output(args.out) as folder:
             summary = run_scenario(scenario, folder)
     keys = [k for k in ("max_joint_residual_m", "wall_time_s", "real_time_factor") if k in summary]

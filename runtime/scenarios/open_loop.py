@@ -84,6 +84,8 @@ class Scenario:
     rates: dict[str, tuple[float, float, float]]
     schedule: list[tuple[float, dict[str, Any]]] = field(default_factory=list)
     stop_on_compression: bool = False
+    overrides: dict[str, Any] = field(default_factory=dict)
+    """Command-line parameter overrides (already merged into ``params``), for summary.json."""
 
     @property
     def rows(self) -> int:
@@ -372,5 +374,7 @@ def run_scenario(scenario: Scenario, out_dir: Path, progress: bool = True) -> di
         "cables": cables,
         "wall_time_s": wall,
     }
+    if scenario.overrides:
+        summary["overrides"] = scenario.overrides
     output.write_json(out_dir / "summary.json", summary)
     return summary

@@ -1,8 +1,16 @@
-"""Trajectory tables and summaries, written atomically (see :mod:`slungload.files`)."""
+"""Trajectory tables and summaries, written atomically (see :mod:`slungload.files`).
+
+Every column of ``trajectory.csv`` is in SI units, as the model computes it: metres, seconds,
+newtons and **radians** (angles are never converted to degrees in the CSV; ``summary.json``
+says ``_deg`` in a key where it reports degrees). :data:`COLUMN_FAMILIES` lists every column
+the runs write, and :func:`column_unit` gives the unit of any column name;
+``docs/csv-columns.md`` is :func:`columns_markdown` (a test keeps them equal).
+"""
 
 from __future__ import annotations
 
 from collections.abc import Iterable, Mapping
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -71,3 +79,145 @@ def write_csv(path: Path, columns: Mapping[str, Iterable[float]]) -> None:
 def write_json(path: Path, data: Any) -> None:
     """Write strict JSON (NumPy values converted, NaN and infinities as null), atomically."""
     files.write_text(path, files.json_text(data))
+
+
+# --- column units ----------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class ColumnFamily:
+    """Columns of ``trajectory.csv`` that share an owner, a unit, a meaning and a frame.
+
+    Attributes
+    ----------
+    owner : str
+        What the column prefix names: ``""`` (no prefix: ``t``), ``body`` (every body),
+        ``cable`` (every cable body, and every cable split into links), ``chain`` (a cable
+        split into links), ``quad`` (every quadrotor), ``follower`` (every follower
+        quadrotor) or ``load``.
+    suffixes : tuple of str
+        Column names after ``<owner>.`` (the whole name when ``owner`` is empty).
+    unit : str
+        SI unit in ASCII (``m/s``, ``rad``, ``N m``, ``m^2``); ``1`` for a pure number.
+    meaning : str
+        What the value is.
+    frame : str
+        The frame its components are in, or ``-`` for a scalar that needs none.
+    runs : str
+        ``all`` (open-loop scenarios and flights) or ``flight`` (closed-loop flights only).
+    """
+
+    owner: str
+    suffixes: tuple[str, ...]
+    unit: str
+    meaning: str
+    frame: str
+    runs: str = "all"
+
+    @property
+    def pattern(self) -> str:
+        """The family's names in Markdown, e.g. ``<body>.x`` ``.y`` ``.z``."""
+        if not self.owner:
+            return " ".join(f"`{s}`" for s in self.suffixes)
+        head, *rest = self.suffixes
+        return " ".join([f"`<{self.owner}>.{head}`", *(f"`.{s}`" for s in rest)])
+
+
+COLUMN_FAMILIES: tuple[ColumnFamily, ...] = (
+    ColumnFamily("", ("t",), "s", "time since the start of the run", "-"),
+    ColumnFamily("body", ("x", "y", "z"), "m", "position of the centre of mass", "world NED"),
+    ColumnFamily("body", ("qw", "qx", "qy", "qz"), "1",
+                 "attitude quaternion, Hamilton, unit norm, qw >= 0", "body to world"),
+    ColumnFamily("body", ("vx", "vy", "vz"), "m/s", "velocity of the centre of mass",
+                 "world NED"),
+    ColumnFamily("body", ("wx", "wy", "wz"), "rad/s", "angular velocity", "body"),
+    ColumnFamily("cable", ("tension_top", "tension_bottom"), "N",
+                 "axial force at the cable body's top / bottom joint, positive when it pulls",
+                 "along the cable"),
+    ColumnFamily("cable", ("tilt",), "rad",
+                 "angle from the vertical (world down) of the cable body's axis; for a cable "
+                 "split into links, of the line from its top to its bottom", "world NED",
+                 "flight (a split cable's: all)"),
+    ColumnFamily("chain", ("span",), "1",
+                 "distance from the chain's top to its bottom over the cable's length "
+                 "(1 straight, less when folded)", "-"),
+    ColumnFamily("quad", ("ref_vx", "ref_vy", "ref_vz"), "m/s",
+                 "velocity reference (the leader's profile, a follower's eq. 32 guidance)",
+                 "world NED", "flight"),
+    ColumnFamily("quad", ("ref_psi",), "rad", "heading (yaw) reference", "world NED",
+                 "flight"),
+    ColumnFamily("quad", ("U1",), "N", "total thrust as applied (after saturation)", "body -z",
+                 "flight"),
+    ColumnFamily("quad", ("U2", "U3"), "N",
+                 "roll / pitch command as applied; the torques are arm d times it (eq. 14)",
+                 "body", "flight"),
+    ColumnFamily("quad", ("U4",), "N m", "yaw torque as applied", "body", "flight"),
+    ColumnFamily("quad", ("rpm1", "rpm2", "rpm3", "rpm4"), "rpm",
+                 "rotor speed as applied (revolutions per minute, f = k_f rpm^2)", "-",
+                 "flight"),
+    ColumnFamily("quad", ("saturated",), "1", "number of rotors clipped at their limit (0-4)",
+                 "-", "flight"),
+    ColumnFamily("quad", ("phi", "theta", "psi"), "rad",
+                 "ZYX Euler angles: roll, pitch, yaw", "body relative to world NED", "flight"),
+    ColumnFamily("follower", ("dx", "dy", "dz"), "m",
+                 "formation error (eq. 29): leader position + offset - follower position",
+                 "world NED", "flight"),
+    ColumnFamily("follower", ("dpsi",), "rad",
+                 "heading error (eq. 29): psi_L - psi_F wrapped to (-pi, pi]", "world NED",
+                 "flight"),
+    ColumnFamily("follower", ("V",), "m^2",
+                 "Lyapunov function Delta^T Q Delta / 2 (eq. 28); Q is a pure number, so the "
+                 "heading term counts rad^2 as m^2", "-", "flight"),
+    ColumnFamily("follower", ("V_rate", "V_rate_design"), "m^2/s",
+                 "rate of V: measured (central differences) / designed -Delta^T R Delta "
+                 "(eq. 30)", "-", "flight"),
+    ColumnFamily("load", ("swing", "rock", "heading"), "rad",
+                 "the load's ZYX Euler angles: pitch, roll, yaw", "load relative to world NED",
+                 "flight"),
+)
+"""Every column family ``trajectory.csv`` has, in the order the runs write them."""
+
+_BY_NAME = {(bool(f.owner), s): f for f in COLUMN_FAMILIES for s in f.suffixes}
+
+
+def column_family(name: str) -> ColumnFamily:
+    """The :class:`ColumnFamily` of a ``trajectory.csv`` column name.
+
+    Parameters
+    ----------
+    name : str
+        A header entry, ``t`` or ``<owner>.<suffix>`` (``quad1.vx``, ``cable2.tension_top``).
+
+    Raises
+    ------
+    KeyError
+        When no family has that name (a column this table does not document).
+    """
+    owner, dot, suffix = name.partition(".")
+    family = _BY_NAME.get((True, suffix) if dot and owner else (False, name))
+    if family is None:
+        raise KeyError(f"trajectory.csv has no column family for {name!r}")
+    return family
+
+
+def column_unit(name: str) -> str:
+    """Unit of a ``trajectory.csv`` column (``m``, ``m/s``, ``rad``, ``N``, ``1`` ...).
+
+    Examples
+    --------
+    >>> column_unit("quad1.psi"), column_unit("cable1.tension_top"), column_unit("t")
+    ('rad', 'N', 's')
+    """
+    return column_family(name).unit
+
+
+def column_units(names: Iterable[str]) -> dict[str, str]:
+    """Column name to unit for every name, in order (for a header row)."""
+    return {n: column_unit(n) for n in names}
+
+
+def columns_markdown() -> str:
+    """The Markdown table of :data:`COLUMN_FAMILIES` (pattern, unit, meaning, frame, runs)."""
+    rows = ["| columns | unit | meaning | frame | written by |", "|---|---|---|---|---|"]
+    rows += [f"| {f.pattern} | {f.unit} | {f.meaning} | {f.frame} | {f.runs} |"
+             for f in COLUMN_FAMILIES]
+    return "\n".join(rows) + "\n"

@@ -12,8 +12,9 @@ import sys
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
-BLOCK = re.compile(r"(<!-- include: (?P<path>[\w./-]+) -->\n)```(?P<lang>\w*)\n.*?\n```\n",
-                   re.DOTALL)
+# The block's body is optional (a new page can leave it empty) and never holds a ``` line.
+BLOCK = re.compile(r"(<!-- include: (?P<path>[\w./-]+) -->\n)```(?P<lang>\w*)\n"
+                   r"(?:(?:(?!```).*\n)*?)```\n")
 
 
 def synced(page: Path) -> str:

@@ -19,6 +19,7 @@ FILE = HERE / "short_pair.toml"
 
 
 def main(out: Path) -> dict:
+    """Check short_pair.toml and a broken copy; return what was found."""
     formation = load_formation(FILE)
     print(f"{formation.name}: {formation.description}")
     for body in formation.bodies:

@@ -26,6 +26,7 @@ FILE = HERE / "short_pair.toml"
 
 
 def main(out: Path) -> dict:
+    """Derive short_pair, load it and evaluate it at hover; return the facts."""
     t0 = time.perf_counter()
     # The command line a user types; --force is not needed, the folder is short_pair's own.
     subprocess.run([sys.executable, "-m", "slungload.cli", "derive", str(FILE)], check=True)

@@ -17,6 +17,7 @@ import scipy.io
 
 
 def main(out: Path) -> dict:
+    """Write the .mat file and read it back; return its shapes and names."""
     out.mkdir(parents=True, exist_ok=True)
     mat = out / "short_pair_hover.mat"
     subprocess.run([sys.executable, "-m", "slungload.cli", "linearize", "short_pair",

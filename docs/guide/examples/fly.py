@@ -18,7 +18,9 @@ FLIGHT = HERE / "short-pair-flight.toml"
 
 
 def main(out: Path, figures: bool = True) -> dict:
-    command = [sys.executable, "-m", "slungload.cli", "simulate", str(FLIGHT), "--out", str(out)]
+    """Fly the flight file into ``out``; return a few numbers of its summary."""
+    command = [sys.executable, "-m", "slungload.cli", "simulate", str(FLIGHT), "--out",
+               str(out)]
     subprocess.run(command + ([] if figures else ["--no-figures"]), check=True,
                    stdout=subprocess.DEVNULL)
     summary = json.loads((out / "summary.json").read_text())

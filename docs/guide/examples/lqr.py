@@ -24,6 +24,7 @@ from slungload.trim import hover
 
 
 def main(out: Path) -> dict:
+    """Design the LQR and check its closed loop; return the facts."""
     model = load_model("short_pair")
     trim = hover(model)
     lin = linearize(model, trim)

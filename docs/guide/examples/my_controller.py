@@ -56,7 +56,7 @@ class CascadeController:
         values = {f"cascade.{k}": v for k, v in self.gains.items()}
         for name, m, Ix, Iy, Iz, d, trim, g in self.quads:
             values.update({f"{name}.cascade": [m, Ix, Iy, Iz, d, trim, g]})
-        for key, value in values.items():
+        for key in values:
             block.add(key, (7,) if key.endswith(".cascade") else ())
         return values
 
@@ -94,6 +94,7 @@ def cascade_factory(setup: dict[str, Any]) -> CascadeController:
 
 
 def main(out: Path) -> dict:
+    """Register the cascade, fly it and write its outputs; return the summary."""
     CONTROLLERS["cascade"] = cascade_factory          # register, from user code
     scenario = dataclasses.replace(load_scenario(str(FLIGHT)), controller="cascade",
                                    name="short-pair-cascade")

@@ -19,6 +19,7 @@ from slungload.output import column_family, column_units
 
 
 def main(flight: Path, out: Path) -> dict:
+    """Read ``flight``/trajectory.csv with its units; return a few numbers."""
     df = pd.read_csv(flight / "trajectory.csv")      # float64 columns, round-trip exact
     units = column_units(df.columns)                  # every column's SI unit
     print(f"{len(df)} rows x {len(df.columns)} columns, t = {df.t.iloc[0]:g} .. "

@@ -133,6 +133,22 @@ def test_open_loop_stop_on_compression_ends_at_the_first_push(tmp_path):
     assert "stopped at t = 0.20 s (stop_on_compression)" in proc.stderr
 
 
+@pytest.mark.parametrize("scenario", ["open-loop", "harsh-step-three-quad"])
+def test_cli_stop_on_compression_flag(tmp_path, scenario):
+    """``simulate --stop-on-compression`` stops a run whose file does not ask for it."""
+    if scenario == "open-loop":
+        scenario = str(tmp_path / "push.toml")
+        Path(scenario).write_text(OPEN_LOOP)
+    proc = subprocess.run([sys.executable, "-m", "slungload.cli", "simulate", scenario,
+                           "--out", str(tmp_path / "out"), "--no-figures",
+                           "--stop-on-compression"], cwd=ROOT, capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    cables = json.loads((tmp_path / "out" / "summary.json").read_text())["cables"]
+    first = min(c["intervals_s"][0][0] for c in cables["compression"].values())
+    assert cables["stopped_at_s"] == pytest.approx(first)
+    assert "(stop_on_compression)" in proc.stderr
+
+
 def test_open_loop_stop_on_compression_must_be_a_boolean(tmp_path):
     path = tmp_path / "bad.toml"
     path.write_text('stop_on_compression = "yes"\n' + OPEN_LOOP)

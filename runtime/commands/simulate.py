@@ -51,6 +51,9 @@ def add_parser(sub: argparse._SubParsersAction) -> None:
                    help="override the scenario's backend")
     p.add_argument("--no-figures", action="store_true",
                    help="flights: skip the PNG figures and the GIF (most of a flight's time)")
+    p.add_argument("--stop-on-compression", action="store_true",
+                   help="end the run at the first sample where a cable pushes (the rigid-cable "
+                   "model stops being a rope there); the scenario's own setting otherwise")
     add_override_arguments(p)
     p.set_defaults(run=run)
 
@@ -81,25 +84,6 @@ def overridden_flight(scenario: Any, overrides: Any) -> Any:
     return replace(scenario, parameters={**scenario.parameters, **overrides.values})
 
 
-def _fly(scenario: Any, out: Path, backend: str, figures: bool,
-         overrides: dict[str, Any]) -> dict[str, Any]:
-    """``run_flight`` of an already loaded (and overridden) scenario, recording the overrides."""
-    from slungload.feedback import stage
-    from slungload.flight import fly_comparison, simulate, write_outputs
-    from slungload.flight.outputs import warn_compression
-
-    stage(f"flying {scenario.name} ({scenario.duration:g} s simulated, {scenario.topology}, "
-          f"{scenario.controller.upper()}) with {', '.join(overrides)} overridden")
-    result = simulate(scenario, backend=backend, progress=True)
-    warn_compression(result.summary)
-    if scenario.compare:
-        stage(f"flying the controller comparison ({', '.join(scenario.compare).upper()})")
-        fly_comparison(result, progress=True)
-    result.summary["overrides"] = overrides
-    write_outputs(result, out, figures=figures, animation=figures)
-    return result.summary
-
-
 def run(args: argparse.Namespace) -> int:
     """Run the scenario into a staging folder that replaces ``--out`` only when complete."""
     from slungload.feedback import stage
@@ -115,26 +99,28 @@ def run(args: argparse.Namespace) -> int:
     except ImportError:
         flight = None
     if flight is not None and flight.is_flight_scenario(args.scenario):
+        from dataclasses import replace
+
         from slungload.flight import run_flight
 
         # Validate the file (and the overrides) before touching --out.
         scenario = flight.load_scenario(args.scenario)
-        if not overrides:
-            with staged_output(args.out) as folder:
-                summary = run_flight(args.scenario, folder, backend=args.backend or "c",
-                                     figures=not args.no_figures,
-                                     animation=not args.no_figures)
-        else:
+        if overrides:
             scenario = overridden_flight(scenario, overrides)
-            with staged_output(args.out) as folder:
-                summary = _fly(scenario, folder, args.backend or "c", not args.no_figures,
-                               overrides.record())
+        if args.stop_on_compression:
+            scenario = replace(scenario, stop_on_compression=True)
+        with staged_output(args.out) as folder:
+            summary = run_flight(scenario, folder, backend=args.backend or "c",
+                                 figures=not args.no_figures, animation=not args.no_figures,
+                                 overrides=overrides.record() if overrides else None)
     else:
         from slungload.scenarios.open_loop import load_scenario, resolve_topology, run_scenario
 
         scenario = load_scenario(_open_loop_path(args.scenario))
         if args.backend:
             scenario.backend = args.backend
+        if args.stop_on_compression:
+            scenario.stop_on_compression = True
         if overrides:
             name, root = resolve_topology(scenario.topology, scenario.source)
             check(load_model(name, "numpy", root), overrides, scenario.params,

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import sys
 from pathlib import Path
+from typing import Any
 
 from slungload.feedback import stage
 from slungload.flight.comparison import fly_comparison
@@ -11,7 +12,7 @@ from slungload.flight.result import FlightResult
 from slungload.flight.simulate import simulate
 from slungload.output import write_csv, write_json
 from slungload.report import markdown as report
-from slungload.scenarios.flight import load_scenario
+from slungload.scenarios.flight import FlightScenario, load_scenario
 from slungload.tension import compression_lines
 
 
@@ -48,15 +49,16 @@ def write_outputs(result: FlightResult, out_dir: Path, *, figures: bool = True,
     return written + pictures + ([gif] if gif else []) + ["report.md"]
 
 
-def run_flight(name_or_path: str, out_dir: Path, *, backend: str = "c", figures: bool = True,
-               animation: bool = True, progress: bool = True, compare: bool = True) -> dict:
+def run_flight(scenario: str | FlightScenario, out_dir: Path, *, backend: str = "c",
+               figures: bool = True, animation: bool = True, progress: bool = True,
+               compare: bool = True, overrides: dict[str, Any] | None = None) -> dict:
     """Fly a closed-loop scenario and write its outputs (``slungload simulate``).
 
     Parameters
     ----------
-    name_or_path : str
+    scenario : str or FlightScenario
         Built-in scenario name (``paper-two-quad``, ``paper-three-quad``,
-        ``aggressive-two-quad``) or a scenario TOML file.
+        ``aggressive-two-quad``), a scenario TOML file, or a loaded (e.g. overridden) scenario.
     out_dir : pathlib.Path
         Folder for ``trajectory.csv``, ``summary.json``, the PNG figures, ``flight.gif`` and
         ``report.md``; created if missing.
@@ -69,6 +71,9 @@ def run_flight(name_or_path: str, out_dir: Path, *, backend: str = "c", figures:
     compare : bool
         Fly the scenario's controller comparison (its ``compare`` list, see
         :func:`fly_comparison`); False skips it (the main run's outputs are the same).
+    overrides : dict, optional
+        Parameter overrides already merged into ``scenario``, recorded in ``summary.json``
+        (:meth:`slungload.overrides.Overrides.record`).
 
     Returns
     -------
@@ -76,14 +81,18 @@ def run_flight(name_or_path: str, out_dir: Path, *, backend: str = "c", figures:
         The summary (as written to ``summary.json``).
 
     """
-    scenario = load_scenario(name_or_path)
+    if isinstance(scenario, str):
+        scenario = load_scenario(scenario)
+    changed = f" with {', '.join(overrides)} overridden" if overrides else ""
     stage(f"flying {scenario.name} ({scenario.duration:g} s simulated, {scenario.topology}, "
-          f"{scenario.controller.upper()})")
+          f"{scenario.controller.upper()}){changed}")
     result = simulate(scenario, backend=backend, progress=progress)
     warn_compression(result.summary)
     if compare and scenario.compare:
         stage(f"flying the controller comparison ({', '.join(scenario.compare).upper()})")
         fly_comparison(result, progress=progress)
+    if overrides:
+        result.summary["overrides"] = overrides
     write_outputs(result, Path(out_dir), figures=figures, animation=animation)
     return result.summary
 

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from slungload.derive.errors import UserError
 
-PARTS = ("derive", "eval", "rk4", "closed-loop", "peers", "sweep")
+PARTS = ("derive", "eval", "rk4", "closed-loop", "peers", "sweep", "main-job")
 MAIN = ["two_quad", "three_quad"]
 SWEEP = [f"star:{n}" for n in range(1, 9)]
 QUICK_SWEEP = ["star:1", "star:2", "star:4"]
@@ -29,8 +29,9 @@ def add_parser(subparsers: argparse._SubParsersAction) -> None:
         "bench",
         help="time derivation, evaluation and simulation, next to MuJoCo and Kane/PyDy",
         description="Benchmarks: derivation + generation + C compile per topology, right-hand "
-                    "side per backend, RK4 steps, closed-loop flights, and the same on MuJoCo "
-                    "and sympy.physics.mechanics (Kane) / PyDy. A full run takes about 5 "
+                    "side per backend, RK4 steps, closed-loop flights, the whole simulate "
+                    "paper-two-quad per stage (main-job), and the same on MuJoCo and "
+                    "sympy.physics.mechanics (Kane) / PyDy. A full run takes about 5 "
                     "minutes on 2 cores (10 with nothing compiled yet); --quick about 1.")
     p.add_argument("--parts", default=",".join(PARTS), metavar="LIST",
                    help=f"comma-separated parts to run, from {', '.join(PARTS)} (default: all)")
@@ -62,7 +63,8 @@ def _count(text: str | None, default: int, option: str) -> int:
 
 def _parts(text: str) -> list[str]:
     parts = [p.strip() for p in text.split(",") if p.strip()]
-    aliases = {"rhs": "eval", "closed_loop": "closed-loop", "flight": "closed-loop"}
+    aliases = {"rhs": "eval", "closed_loop": "closed-loop", "flight": "closed-loop",
+               "main_job": "main-job", "simulate": "main-job"}
     parts = [aliases.get(p, p) for p in parts]
     unknown = [p for p in parts if p not in PARTS]
     if unknown or not parts:
@@ -140,8 +142,16 @@ def run(args: argparse.Namespace) -> int:
         _say("sweep throughput: paper-two-quad flights on 1 and 2 worker processes")
         sweep_rows(table, 200 if quick else 1000)
 
+    main_job: dict[str, float] = {}
+    if "main-job" in parts:
+        from slungload.bench.main_job import FLIGHT, main_job_rows
+
+        _say(f"main job: slungload simulate {FLIGHT} with figures and animation x{slow}")
+        main_job = main_job_rows(table, slow)
+
     _ratios(table, rhs, rk4, derived, mj, kane)
     _targets(table, rk4, derived, mj, kane, flights, quick)
+    _main_job_targets(table, main_job, "main-job" in parts)
 
     elapsed = time.perf_counter() - started
     command = "slungload bench " + " ".join(shlex.quote(a) for a in sys.argv[2:]) \
@@ -235,3 +245,16 @@ def _targets(table, rk4, derived, mj, kane, flights, quick) -> None:
                                                  + extra))
     else:
         table.add("targets", case, note=skipped + " or run_flight unavailable")
+
+
+def _main_job_targets(table, main_job: dict[str, float], ran: bool) -> None:
+    case = "simulate paper-two-quad (figures + animation) < 10 s warm"
+    if "total" in main_job:
+        t = main_job["total"]
+        table.add("targets", case, note=_verdict(t < 10.0, f"{t:.2f} s"))
+    else:
+        table.add("targets", case, note="not measured in this run" if not ran else "failed")
+    case = "animation <= 4 s warm"
+    if "animation" in main_job:
+        t = main_job["animation"]
+        table.add("targets", case, note=_verdict(t <= 4.0, f"{t:.2f} s"))

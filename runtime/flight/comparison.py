@@ -168,6 +168,7 @@ def _comparison_row(r: FlightResult, is_main: bool) -> dict[str, Any]:
                                         "vz": rms(ev[:, 2]),
                                         "norm": rms(np.linalg.norm(ev, axis=1))},
         "peak_rpm": max(max(q["peak_rpm"]) for q in S["rotors"].values()),
+        "peak_command_rpm": max(max(q["peak_command_rpm"]) for q in S["rotors"].values()),
         "saturated": S["saturated"],
         "saturated_s": S["saturated_s"],
         "wall_time_s": S["wall_time_s"],
@@ -189,9 +190,9 @@ def comparison_summary(comparison: Comparison) -> dict[str, Any]:
         ``formation_error_rms_m`` (per follower ``x, y, z, psi_deg``; the leader's position
         plus the offset rotated by the leader's measured heading, minus the follower's),
         ``leader_velocity_rms_error_mps`` (over control steps), ``load_velocity_rms_error_mps``
-        (load velocity minus the reference, over output samples), ``peak_rpm`` (over every
-        rotor), ``saturated``, ``saturated_s``, ``wall_time_s`` (control loop), ``loop`` and
-        ``is_main_run``.
+        (load velocity minus the reference, over output samples), ``peak_rpm`` (delivered) and
+        ``peak_command_rpm`` (commanded, before saturation; over every rotor), ``saturated``,
+        ``saturated_s``, ``wall_time_s`` (control loop), ``loop`` and ``is_main_run``.
 
     """
     main = next(iter(comparison.runs.values()))

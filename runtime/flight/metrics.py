@@ -16,6 +16,8 @@ pendulum swing one sees.
   leader's profile, or a follower's eq. 32 reference with its heading rate integrated;
   ``<q>.U1`` (total thrust, N), ``.U2``, ``.U3`` (N; moments ``d U2``, ``d U3``) and ``.U4``
   (N m) as applied, after saturation; ``<q>.rpm1 .. .rpm4`` (applied rotor speeds);
+  ``<q>.rpm_cmd1 .. .rpm_cmd4`` (the speeds the controller asked for, before saturation:
+  above the limit where it saturates high, 0 where it asks for negative thrust);
   ``<q>.saturated`` (number of rotors clipped at that step); ``<q>.phi, .theta, .psi``
   (ZYX Euler angles, rad);
 - per follower: ``<f>.dx, .dy, .dz`` (m) and ``<f>.dpsi`` (rad), the formation error of
@@ -141,11 +143,13 @@ def _columns(result: FlightResult, log: FlightLog) -> dict[str, np.ndarray]:
         out = lg[::every]
         for j, k in enumerate(("ref_vx", "ref_vy", "ref_vz", "ref_psi")):
             cols[f"{q.name}.{k}"] = out[:, j]
-        _, f, sat = _rotor_forces(q, out)
+        f_cmd, f, sat = _rotor_forces(q, out)
         for j in range(4):
             cols[f"{q.name}.U{j + 1}"] = out[:, 8 + j]
         for j in range(4):
             cols[f"{q.name}.rpm{j + 1}"] = np.sqrt(np.maximum(f[:, j], 0.0) / q.k_f)
+        for j in range(4):
+            cols[f"{q.name}.rpm_cmd{j + 1}"] = np.sqrt(np.maximum(f_cmd[:, j], 0.0) / q.k_f)
         cols[f"{q.name}.saturated"] = sat.sum(axis=1).astype(float)
         phi, theta, psi = quat_to_euler(np.array([cols[f"{q.name}.q{c}"] for c in "wxyz"]))
         cols[f"{q.name}.phi"], cols[f"{q.name}.theta"], cols[f"{q.name}.psi"] = phi, theta, psi

@@ -43,8 +43,10 @@ def write_outputs(result: FlightResult, out_dir: Path, *, figures: bool = True,
                 pictures.append(plots.comparison(result.comparison,
                                                  out_dir / "comparison.png").name)
         if animation:
+            from slungload.report.animation import animate
+
             stage("animating flight.gif")
-            gif = plots.animate(result, out_dir / "flight.gif").name
+            gif = animate(result, out_dir / "flight.gif").name
     report.write_report(result, out_dir / "report.md", pictures, gif)
     return written + pictures + ([gif] if gif else []) + ["report.md"]
 

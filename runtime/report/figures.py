@@ -1,8 +1,9 @@
-"""Figures of a flight (like the paper's Figures 3-16) and an animated GIF, drawn with Agg.
+"""Figures of a flight (like the paper's Figures 3-16), drawn with Agg.
 
 Figures use matplotlib's object-oriented API on an Agg canvas (no pyplot, no global state, no
 display needed). Three-dimensional views are drawn east-north-up (x = east, y = north,
-z = altitude = -z_NED) so that they read like a map with height.
+z = altitude = -z_NED) so that they read like a map with height. The animation is
+:mod:`slungload.report.animation`.
 """
 
 from __future__ import annotations
@@ -15,9 +16,9 @@ from typing import TYPE_CHECKING
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from slungload.files import atomic_write
-from slungload.rotation import quat_to_dcm
 from slungload.tension import cable_chains
 
 if TYPE_CHECKING:
@@ -81,58 +82,91 @@ def leader_velocity(result: FlightResult, path: Path) -> Path:
     return _savefig(fig, path)
 
 
+def _roles(result: FlightResult) -> list[tuple[str, str]]:
+    """``(name, legend label)`` of every quadrotor, leader first, then the load."""
+    out = [(q.name, f"{q.name} ({'leader' if i == 0 else 'follower'})")
+           for i, q in enumerate(result.quads)]
+    root = result.model.layout.root
+    return out + [(root, root if root == "load" else f"{root} (load)")]
+
+
 def paths_3d(result: FlightResult, path: Path) -> Path:
-    """Paths of the quadrotors and the load in 3-D (paper Figures 4 and 10)."""
+    """Paths of the quadrotors and the load: 3-D, top and side views (paper Figures 4 and 10).
+
+    Each view has its own scale per axis, so a climb of a few metres over a flight of tens of
+    metres shows; the top view alone keeps east and north at one scale (the turn's true shape).
+    Hollow circles mark the starts, filled ones the ends.
+    """
     cols = result.columns
-    fig = _figure(7.5, 6.5)
-    ax = fig.add_subplot(projection="3d")
-    names = [q.name for q in result.quads]
-    for i, b in enumerate(names):
+    fig = _figure(13, 5.2)
+    grid = fig.add_gridspec(1, 3, width_ratios=(1.3, 1, 1))
+    ax3 = fig.add_subplot(grid[0], projection="3d")
+    top = fig.add_subplot(grid[1])
+    side = fig.add_subplot(grid[2])
+    for i, (b, label) in enumerate(_roles(result)):
+        last = i == len(result.quads)
+        color = LOAD_COLOR if last else COLORS[i % len(COLORS)]
+        style = {"color": color, "lw": 1.7 if last else 1.3, "ls": "-" if last else
+                 STYLES[i % len(STYLES)]}
         p = _enu(cols, b)
-        role = "leader" if i == 0 else "follower"
-        ax.plot(*p.T, color=COLORS[i % len(COLORS)], lw=1.3, label=f"{b} ({role})")
-        ax.scatter(*p[0], color=COLORS[i % len(COLORS)], s=12)
-    p = _enu(cols, result.model.layout.root)
-    ax.plot(*p.T, color=LOAD_COLOR, lw=1.6, label="load")
-    ax.scatter(*p[0], color=LOAD_COLOR, s=14, marker="s", label="start")
-    _equal_3d(ax, np.vstack([_enu(cols, b) for b in names] + [p]))
-    ax.set_xlabel("east [m]")
-    ax.set_ylabel("north [m]")
-    ax.set_zlabel("altitude [m]")
-    ax.legend(loc="upper left", fontsize=8)
-    ax.set_title(f"{result.scenario.name}: quadrotor and load paths")
+        ax3.plot(*p.T, label=label, **style)
+        top.plot(p[:, 0], p[:, 1], **style)
+        side.plot(p[:, 1], p[:, 2], **style)
+        for ax, (x, y) in ((top, (0, 1)), (side, (1, 2))):
+            ax.plot(p[0, x], p[0, y], marker="o", ms=7, mfc="white", mec=color, ls="none")
+            ax.plot(p[-1, x], p[-1, y], marker="o", ms=6, color=color, ls="none")
+        ax3.plot(*p[0], marker="o", ms=6, mfc="white", mec=color, ls="none")
+        ax3.plot(*p[-1], marker="o", ms=5, color=color, ls="none")
+    ax3.set_xlabel("east [m]")
+    ax3.set_ylabel("north [m]")
+    ax3.set_zlabel("altitude [m]")
+    ax3.set_title("3-D (scale per axis)")
+    ax3.view_init(elev=22, azim=-25)
+    ax3.set_box_aspect(None, zoom=0.82)
+    top.set_aspect("equal", adjustable="datalim")
+    top.set_xlabel("east [m]")
+    top.set_ylabel("north [m]")
+    top.set_title("top view (equal scales)")
+    side.set_xlabel("north [m]")
+    side.set_ylabel("altitude [m]")
+    side.set_title("side view, from the west")
+    for ax in (top, side):
+        ax.grid(alpha=0.3)
+    handles, labels = ax3.get_legend_handles_labels()
+    handles += [Line2D([], [], marker="o", ms=7, mfc="white", mec="k", ls="none"),
+                Line2D([], [], marker="o", ms=6, color="k", ls="none")]
+    labels += ["start", "end"]
+    fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=9)
+    fig.suptitle(f"{result.scenario.name}: quadrotor and load paths")
     return _savefig(fig, path)
 
 
-def _equal_3d(ax, pts: np.ndarray, pad: float = 0.5) -> None:
-    lo, hi = pts.min(axis=0) - pad, pts.max(axis=0) + pad
-    mid, half = (lo + hi) / 2, (hi - lo).max() / 2
-    ax.set_xlim(mid[0] - half, mid[0] + half)
-    ax.set_ylim(mid[1] - half, mid[1] + half)
-    ax.set_zlim(mid[2] - half, mid[2] + half)
-    ax.set_box_aspect((1, 1, 1))
-
-
 def formation_errors(result: FlightResult, path: Path) -> Path:
-    """Formation errors of every follower (paper Figures 5, 11 and 12)."""
+    """Formation errors of every follower (paper Figures 5, 11 and 12).
+
+    Each follower has its colour (that of the animation and the paths) and its line style, so
+    followers whose errors coincide (symmetric formations) still tell apart.
+    """
     cols = result.columns
     t = cols["t"]
-    fig = _figure(8, 7)
+    fig = _figure(8, 7.4)
     axes = fig.subplots(4, 1, sharex=True)
     labels = ("dx north [m]", "dy east [m]", "dz down [m]", "dpsi [deg]")
     for i, q in enumerate(result.followers):
+        style = {"color": COLORS[(i + 1) % len(COLORS)], "ls": STYLES[i % len(STYLES)],
+                 "lw": 2.6 if i == 0 else 1.4}  # the first one wide, underneath
         for ax, k in zip(axes, ("dx", "dy", "dz", "dpsi"), strict=True):
             v = cols[f"{q}.{k}"]
-            # Dashes tell apart followers whose errors coincide (symmetric formations).
-            ax.plot(t, np.degrees(v) if k == "dpsi" else v, color=COLORS[(i + 1) % len(COLORS)],
-                    ls=STYLES[i % len(STYLES)], lw=1.3, label=q)
+            ax.plot(t, np.degrees(v) if k == "dpsi" else v, label=q if k == "dx" else None,
+                    **style)
     for ax, label in zip(axes, labels, strict=True):
         ax.set_ylabel(label)
         ax.grid(alpha=0.3)
         ax.axhline(0.0, color="k", lw=0.6)
     axes[-1].set_xlabel("time [s]")
     if result.followers:
-        axes[0].legend(loc="best", fontsize=8)
+        fig.legend(loc="outside lower center", ncol=len(result.followers), fontsize=9,
+                   title="follower (colour and line style)", title_fontsize=9)
     fig.suptitle(f"{result.scenario.name}: formation error (leader + offset - follower, eq. 29)")
     return _savefig(fig, path)
 
@@ -162,30 +196,57 @@ def load_angles(result: FlightResult, path: Path) -> Path:
     return _savefig(fig, path)
 
 
+def commanded_differs(result: FlightResult, quad: str, tol_rpm: float = 1.0) -> bool:
+    """Whether the commanded rotor speeds of ``quad`` leave the delivered ones anywhere.
+
+    They differ where the rotors saturate (and, with motor dynamics, while the rotors lag).
+    """
+    cols = result.columns
+    if f"{quad}.rpm_cmd1" not in cols:
+        return False
+    return any(np.abs(cols[f"{quad}.rpm_cmd{j}"] - cols[f"{quad}.rpm{j}"]).max() > tol_rpm
+               for j in range(1, 5))
+
+
 def rotor_speeds(result: FlightResult, quad: str, path: Path) -> Path:
-    """Rotor speeds of one quadrotor with the limits (paper Figures 7, 8 and 14-16)."""
+    """Rotor speeds of one quadrotor, one panel per rotor, with the limits (Figures 7, 8, 14-16).
+
+    Where the controller asks for more (or less) than the rotors can give, the commanded speed
+    is drawn (wide, grey, underneath) beside the delivered one and the saturated steps are
+    shaded.
+    """
     cols, s = result.columns, result.scenario
     setup = next(q for q in result.quads if q.name == quad)
     t = cols["t"]
-    fig = _figure(8, 4.2)
-    ax = fig.add_subplot()
-    for j in range(4):
-        ax.plot(t, cols[f"{quad}.rpm{j + 1}"], color=COLORS[j], lw=1.1, label=f"rotor {j + 1}")
-    ax.axhline(s.rotors.max_rpm, color="red", ls="--", lw=1.0, label="limit")
-    if s.rotors.min_rpm > 0:
-        ax.axhline(s.rotors.min_rpm, color="red", ls="--", lw=1.0)
-    ax.axhline(math.sqrt(setup.trim / 4 / setup.k_f), color="gray", ls=":", lw=1.0,
-               label="hover (trim)")
+    both = commanded_differs(result, quad)
+    fig = _figure(9, 5.6)
+    axes = fig.subplots(2, 2, sharex=True, sharey=True).ravel()
     sat = cols[f"{quad}.saturated"] > 0
-    if sat.any():
-        ax.fill_between(t, 0, 1, where=sat, transform=ax.get_xaxis_transform(), color="red",
-                        alpha=0.12, label="saturated")
+    hover = math.sqrt(setup.trim / 4 / setup.k_f)
+    for j, ax in enumerate(axes):
+        ax.plot(t, cols[f"{quad}.rpm{j + 1}"], color=COLORS[j], lw=1.2, zorder=3,
+                label="delivered (colour per rotor)" if j == 0 else None)
+        if both:  # underneath: it shows only where it leaves the delivered speed
+            ax.plot(t, cols[f"{quad}.rpm_cmd{j + 1}"], color="0.6", lw=2.8, zorder=2,
+                    label="commanded (before saturation)" if j == 0 else None)
+        ax.axhline(s.rotors.max_rpm, color="red", ls="--", lw=1.0,
+                   label="rotor speed limit" if j == 0 else None)
+        if s.rotors.min_rpm > 0:
+            ax.axhline(s.rotors.min_rpm, color="red", ls="--", lw=1.0)
+        ax.axhline(hover, color="gray", ls=":", lw=1.0, label="hover (trim)" if j == 0 else None)
+        if sat.any():
+            ax.fill_between(t, 0, 1, where=sat, transform=ax.get_xaxis_transform(),
+                            color="red", alpha=0.12,
+                            label="any rotor saturated" if j == 0 else None)
+        ax.set_title(f"rotor {j + 1}", fontsize=10)
+        ax.grid(alpha=0.3)
+    for ax in axes[2:]:
+        ax.set_xlabel("time [s]")
+    for ax in axes[::2]:
+        ax.set_ylabel("rotor speed [rpm]")
     role = "leader" if quad == result.leader else "follower"
-    ax.set_title(f"{s.name}: rotor speeds of {quad} ({role})")
-    ax.set_xlabel("time [s]")
-    ax.set_ylabel("rotor speed [rpm]")
-    ax.grid(alpha=0.3)
-    ax.legend(loc="best", fontsize=8, ncol=3)
+    fig.legend(loc="outside lower center", ncol=3, fontsize=9)
+    fig.suptitle(f"{s.name}: rotor speeds of {quad} ({role})")
     return _savefig(fig, path)
 
 
@@ -254,135 +315,3 @@ def figures(result: FlightResult, out_dir: Path) -> list[str]:
     for q in result.quads:
         made.append(rotor_speeds(result, q.name, out_dir / f"rotor_speeds_{q.name}.png"))
     return [p.name for p in made]
-
-
-# ---------------------------------------------------------------------------------------------
-# Animation
-
-
-def _frame_geometry(result: FlightResult) -> dict[str, np.ndarray]:
-    """World (ENU) segments to draw at every output sample: arms, cables, load ring."""
-    cols, L = result.columns, result.model.layout
-    spec = {b["name"]: b for b in result.model.spec["body"]}
-    pnames = {n: i for i, n in enumerate(L.param_names)}
-    enu = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # NED -> ENU
-    geo: dict[str, np.ndarray] = {}
-    for q in result.quads:
-        R = quat_to_dcm(_quat(cols, q.name))
-        c = np.column_stack([cols[f"{q.name}.{k}"] for k in "xyz"])
-        d = q.arm
-        ends = np.array([[d, 0, 0], [-d, 0, 0], [0, d, 0], [0, -d, 0]])
-        pts = c[:, None, :] + np.einsum("nij,kj->nki", R, ends)
-        geo[q.name] = pts @ enu.T
-    for b in L.bodies:
-        if L.kinds[b] == "cable":
-            R = quat_to_dcm(_quat(cols, b))
-            c = np.column_stack([cols[f"{b}.{k}"] for k in "xyz"])
-            half = result.params[pnames[f"{b}.length"]] / 2
-            ends = np.array([[0, 0, -half], [0, 0, half]])
-            geo[b] = (c[:, None, :] + np.einsum("nij,kj->nki", R, ends)) @ enu.T
-    root = L.root
-    R = quat_to_dcm(_quat(cols, root))
-    c = np.column_stack([cols[f"{root}.{k}"] for k in "xyz"])
-    radius = float(spec.get(root, {}).get("radius", 0.5))
-    a = np.linspace(0, 2 * np.pi, 25)
-    ring = np.column_stack([radius * np.cos(a), radius * np.sin(a), np.zeros_like(a)])
-    geo[root] = (c[:, None, :] + np.einsum("nij,kj->nki", R, ring)) @ enu.T
-    geo["load_centre"] = c @ enu.T
-    return geo
-
-
-def animate(result: FlightResult, path: Path, *, fps: int = 10, max_frames: int = 150,
-            dpi: int = 60, half_width: float = 1.6) -> Path:
-    """Animated GIF of the flight: quadrotors (arms), cables and load in 3-D.
-
-    The camera follows the load (a cube of ``2 * half_width`` metres around it) so that the
-    swing stays visible; a faint trail shows the load's last three seconds. Frames are spread
-    evenly over the flight, so a long flight plays faster than real time (the title says how
-    much). Lines are drawn without antialiasing: a frame then has few
-    colours and the GIF compresses about twice as well.
-
-    Parameters
-    ----------
-    result : FlightResult
-        The flight.
-    path : pathlib.Path
-        Output ``.gif`` file.
-    fps, max_frames, dpi : int
-        Playback rate, frame budget and resolution.
-    half_width : float
-        Half the side of the view cube [m].
-
-    Returns
-    -------
-    pathlib.Path
-        ``path``.
-
-    """
-    import matplotlib
-
-    with matplotlib.rc_context({"lines.antialiased": False, "text.antialiased": True,
-                                "patch.antialiased": False}):
-        return _animate(result, Path(path), fps, max_frames, dpi, half_width)
-
-
-def _animate(result: FlightResult, path: Path, fps: int, max_frames: int, dpi: int,
-             half_width: float) -> Path:
-    from matplotlib.animation import PillowWriter
-
-    cols, L = result.columns, result.model.layout
-    t = cols["t"]
-    duration = float(t[-1] - t[0])
-    n_frames = int(max(2, min(max_frames, math.ceil(duration * fps) + 1)))
-    frames = np.unique(np.round(np.linspace(0, len(t) - 1, n_frames)).astype(int))
-    speed = duration / max(len(frames) / fps, 1e-9)
-    geo = _frame_geometry(result)
-    trail_n = max(1, int(round(3.0 * result.scenario.output_rate)))
-
-    fig = _figure(4.6, 4.4)
-    ax = fig.add_subplot(projection="3d")
-    ax.set_xlabel("east [m]", fontsize=7, labelpad=-6)
-    ax.set_ylabel("north [m]", fontsize=7, labelpad=-6)
-    ax.set_zlabel("altitude [m]", fontsize=7, labelpad=-6)
-    ax.tick_params(labelsize=6, pad=-2)
-    ax.set_box_aspect((1, 1, 1))
-    ax.view_init(elev=20, azim=-60)
-    for axis in (ax.xaxis, ax.yaxis, ax.zaxis):
-        axis.set_pane_color((1.0, 1.0, 1.0, 0.0))
-        axis._axinfo["grid"]["color"] = (0.85, 0.85, 0.85, 1.0)
-    arms = []
-    for i, q in enumerate(result.quads):
-        color = COLORS[i % len(COLORS)]
-        arms.append((q.name, ax.plot([], [], [], color=color, lw=2.2)[0],
-                     ax.plot([], [], [], color=color, lw=2.2)[0]))
-    cables = [(b, ax.plot([], [], [], color="gray", lw=1.2)[0])
-              for b in L.bodies if L.kinds[b] == "cable"]
-    ring = ax.plot([], [], [], color=LOAD_COLOR, lw=1.8)[0]
-    trail = ax.plot([], [], [], color="darkgray", lw=0.8)[0]
-    title = ax.set_title("", fontsize=8)
-
-    def draw(k: int) -> None:
-        centre = geo["load_centre"][k]
-        for name, a1, a2 in arms:
-            pts = geo[name][k]
-            a1.set_data_3d(*pts[[0, 1]].T)
-            a2.set_data_3d(*pts[[2, 3]].T)
-        for name, line in cables:
-            line.set_data_3d(*geo[name][k].T)
-        ring.set_data_3d(*geo[L.root][k].T)
-        past = geo["load_centre"][max(0, k - trail_n):k + 1]
-        trail.set_data_3d(*past.T)
-        lo, hi = centre - half_width, centre + half_width
-        ax.set_xlim(lo[0], hi[0])
-        ax.set_ylim(lo[1], hi[1])
-        ax.set_zlim(lo[2] + 0.6, hi[2] + 0.6)
-        title.set_text(f"{result.scenario.name}   t = {t[k]:5.1f} s   ({speed:.1f}x)")
-
-    def save(tmp: str) -> None:
-        writer = PillowWriter(fps=fps)
-        with writer.saving(fig, tmp, dpi):
-            for k in frames:
-                draw(int(k))
-                writer.grab_frame()
-
-    return _atomic_save(path, save)

@@ -15,6 +15,7 @@ import numpy as np
 
 from slungload.files import write_text
 from slungload.report import validity
+from slungload.report.definitions import definitions
 from slungload.report.validity import number as _fmt
 
 if TYPE_CHECKING:
@@ -125,15 +126,46 @@ def _comparison(result: FlightResult) -> list[str]:
                f"{tilt:.1f} deg | not given | - |")
     ours = f"yes, {S['saturated_s']:.2f} s" if sat else "none"
     out.append(f"| rotor saturation | {ours} | {paper['saturation']} | {_check(not sat)} |")
-    peak = max(max(r["peak_rpm"]) for r in S["rotors"].values())
-    out.append(f"| peak rotor speed | {peak:.0f} rpm (limit {s.rotors.max_rpm:.0f}) | "
-               "not given | - |")
+    out.append(f"| peak rotor speed | {peak_rotor_speed(S)} | not given | - |")
     out.append("")
     if s.paper == "V.B":
         from slungload.report.swing import swing_mechanism
 
         out += swing_mechanism(result)
     return out
+
+
+def _speeds(commanded: float | None, delivered: float, limit: float | None = None) -> str:
+    """``commanded X rpm, delivered Y rpm (limit Z)``: never the clipped value alone."""
+    cap = f" (limit {limit:.0f})" if limit is not None else ""
+    if commanded is None:
+        return f"delivered {delivered:.0f} rpm{cap}; commanded not recorded"
+    return f"commanded {commanded:.0f} rpm, delivered {delivered:.0f} rpm{cap}"
+
+
+def peak_rotor_speed(summary: dict[str, Any]) -> str:
+    """The largest commanded and delivered rotor speeds of a flight, with the limit.
+
+    Under saturation the delivered peak is the limit; the commanded peak says how far beyond
+    it the controller asked.
+
+    Parameters
+    ----------
+    summary : dict
+        A flight's summary (``rotors`` per quadrotor, ``rotor_limits_rpm``).
+
+    Returns
+    -------
+    str
+        ``commanded X rpm, delivered Y rpm (limit Z)``.
+
+    """
+    rotors = summary["rotors"].values()
+    delivered = max(max(r["peak_rpm"]) for r in rotors)
+    commanded = (max(max(r["peak_command_rpm"]) for r in rotors)
+                 if all("peak_command_rpm" in r for r in rotors) else None)
+    limits = summary.get("rotor_limits_rpm")
+    return _speeds(commanded, delivered, limits[1] if limits else None)
 
 
 def _metrics(result: FlightResult) -> list[str]:
@@ -156,9 +188,13 @@ def _metrics(result: FlightResult) -> list[str]:
                f"{ld['heading']:.2f} deg |")
     tilts = ", ".join(f"{b} {v:.1f}" for b, v in S["cable_tilt_peak_deg"].items())
     out.append(f"| peak cable tilt | {tilts} deg |")
+    out.append(f"| peak rotor speed, any rotor | {peak_rotor_speed(S)} |")
     for q, r in S["rotors"].items():
-        out.append(f"| {q} peak rotor speeds | {', '.join(f'{x:.0f}' for x in r['peak_rpm'])}"
-                   " rpm |")
+        out.append(f"| {q} peak rotor speeds, delivered | "
+                   f"{', '.join(f'{x:.0f}' for x in r['peak_rpm'])} rpm |")
+        if "peak_command_rpm" in r:
+            out.append(f"| {q} peak rotor speeds, commanded | "
+                       f"{', '.join(f'{x:.0f}' for x in r['peak_command_rpm'])} rpm |")
         out.append(f"| {q} time saturated per rotor | "
                    f"{', '.join(f'{x:.2f}' for x in r['saturated_s'])} s |")
     out.append(f"| largest joint residual | {S['max_joint_residual_m']:.1e} m |")
@@ -223,7 +259,7 @@ def controller_comparison(result: FlightResult, picture: str | None = None) -> l
         + f" ({_fmt(r['leader_velocity_rms_error_mps']['norm'], 4)}) m/s" for r in runs])
     row("load velocity RMS error (norm)",
         [f"{_fmt(r['load_velocity_rms_error_mps']['norm'], 4)} m/s" for r in runs])
-    row("peak rotor speed", [f"{r['peak_rpm']:.0f} rpm" for r in runs])
+    row("peak rotor speed", [_speeds(r.get("peak_command_rpm"), r["peak_rpm"]) for r in runs])
     row("time saturated (any rotor)",
         [f"{r['saturated_s']:.2f} s" if r["saturated"] else "none" for r in runs])
     row("wall time of the control loop",
@@ -236,29 +272,6 @@ def controller_comparison(result: FlightResult, picture: str | None = None) -> l
     if picture:
         out += [f"![controller comparison]({picture})", ""]
     return out
-
-
-DEFINITIONS = """## Definitions
-
-- **Formation error** of a follower (eq. 29): `dx, dy, dz` are the leader's position plus the
-  offset (a, b, c) minus the follower's position (NED world frame, centres of mass); `dpsi` is
-  the leader's heading minus the follower's, wrapped to (-180, 180] deg. Maxima are taken over
-  every control step.
-- **Load angles**: ZYX Euler angles of the load body relative to the NED world frame:
-  **rock** = roll phi (about the load's x axis), **swing** = pitch theta (about its y axis),
-  **heading** = yaw psi. **Cable tilt**: angle between a cable and the vertical. In the
-  two-quadrotor chain the load's CoM lies on the line through its two attach points, so its
-  pitch about that line is free and barely excited; the pendulum motion shows in the cable
-  tilt and the rock angle.
-- **Cable tension**: the axial force at each end of each cable body, from the model's joint
-  forces projected on the cable's axis; positive when the cable pulls. Below -1e-3 N (1 % of a
-  default cable's weight; the numerical noise is about 1e-12 N) the cable is in compression.
-  A cable of several links is tilted along the line from its top to its bottom.
-- **Saturation**: a rotor is saturated at a control step when the thrust the controller asks
-  of it is outside the thrusts its speed limits allow; the applied thrust is then clipped.
-- **Leader velocity error**: measured world velocity of the leader's centre of mass minus the
-  reference, RMS over the flight.
-"""
 
 
 def render(result: FlightResult, pictures: list[str], gif: str | None) -> str:
@@ -288,7 +301,7 @@ def render(result: FlightResult, pictures: list[str], gif: str | None) -> str:
         lines += ["## Figures", ""]
         for p in pictures:
             lines += [f"![{Path(p).stem.replace('_', ' ')}]({p})", ""]
-    lines += [DEFINITIONS]
+    lines += [definitions(result)]
     return "\n".join(lines).rstrip() + "\n"
 
 

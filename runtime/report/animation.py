@@ -1,0 +1,354 @@
+"""``flight.gif``: the flight seen from above and from the side, cables coloured by tension.
+
+Three panels side by side: a top view (east right, north up) and a side view (north right,
+altitude up), each a fixed-size window that follows the formation (axes in metres from the
+formation's centre, under a grid fixed to the ground that scrolls as the formation flies), so
+the swing stays visible however far it flies; and the whole flight from above, with the window
+on it. Every quadrotor is its arms with a dot per rotor, in its own
+colour; the load is its ring and centre, with a faint trail of its last three seconds. Each
+cable (each link of a split cable) is coloured by its least end tension on a colormap with a
+colorbar; a cable in compression (tension below ``-COMPRESSION_N``, a rod pushing, which no
+rope can do) is drawn in :data:`COMPRESSION_COLOR` and dashed.
+
+Speed: everything that does not move (axes, ticks, labels, colorbar, legend, the overview's
+paths) is drawn once, with the layout solved once; per frame the background is restored and
+only the moving artists, created once and given new data, are drawn on it (blitting on the
+Agg canvas). Frames go from the canvas buffer to Pillow (no PNG round trip), quantized to one
+palette; lines are drawn without antialiasing, so a frame has few colours and the GIF
+compresses well.
+"""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+from matplotlib import colormaps
+from matplotlib.cm import ScalarMappable
+from matplotlib.collections import LineCollection
+from matplotlib.colors import Normalize, to_rgba
+from matplotlib.lines import Line2D
+
+from slungload.files import atomic_write
+from slungload.report.figures import COLORS, LOAD_COLOR, _figure, _quat
+from slungload.rotation import quat_to_dcm
+from slungload.tension import COMPRESSION_N
+
+if TYPE_CHECKING:
+    from slungload.flight import FlightResult
+
+__all__ = ["COMPRESSION_COLOR", "TENSION_CMAP", "animate", "frame_geometry", "frame_indices",
+           "tension_colors", "view_window"]
+
+TENSION_CMAP = "viridis"
+"""Colormap of cable tension, from zero (dark) to the flight's largest tension (yellow)."""
+COMPRESSION_COLOR = "red"
+"""Colour of a cable in compression; not on :data:`TENSION_CMAP`."""
+TRAIL_S = 3.0
+VIEWS = (("top view", (0, 1), "east [m]", "north [m]"),
+         ("side view", (1, 2), "north [m]", "altitude [m]"))
+"""Per panel: title, the two ENU coordinates shown (0 east, 1 north, 2 up) and axis labels."""
+
+
+def frame_indices(n_samples: int, duration: float, fps: int, max_frames: int) -> np.ndarray:
+    """Output samples shown as frames: evenly spread, at most one per sample.
+
+    Parameters
+    ----------
+    n_samples : int
+        Output samples of the flight.
+    duration : float
+        Simulated seconds.
+    fps, max_frames : int
+        Playback rate and frame budget: ``min(max_frames, duration * fps + 1)`` frames.
+
+    Returns
+    -------
+    numpy.ndarray
+        Increasing sample indices, first and last included.
+
+    """
+    n = int(max(2, min(max_frames, math.ceil(duration * fps) + 1, n_samples)))
+    return np.unique(np.round(np.linspace(0, n_samples - 1, n)).astype(int))
+
+
+def tension_colors(tension: np.ndarray, norm: Normalize, cmap: str = TENSION_CMAP
+                   ) -> np.ndarray:
+    """RGBA colour per tension: the colormap, or :data:`COMPRESSION_COLOR` when pushing.
+
+    Parameters
+    ----------
+    tension : numpy.ndarray
+        Tensions [N], any shape.
+    norm : matplotlib.colors.Normalize
+        Maps tension to the colormap's [0, 1].
+    cmap : str
+        Colormap name.
+
+    Returns
+    -------
+    numpy.ndarray
+        ``tension.shape + (4,)`` RGBA values in [0, 1].
+
+    """
+    tension = np.asarray(tension, float)
+    rgba = colormaps[cmap](norm(tension))
+    rgba[tension < -COMPRESSION_N] = to_rgba(COMPRESSION_COLOR)
+    return rgba
+
+
+def frame_geometry(result: FlightResult) -> dict[str, np.ndarray]:
+    """World east-north-up points to draw at every output sample.
+
+    Returns
+    -------
+    dict
+        Per quadrotor ``(n, 4, 3)`` arm ends (front, back, right, left); per cable body
+        ``(n, 2, 3)`` top and bottom; the load ``(n, 25, 3)`` ring and ``load_centre``
+        ``(n, 3)``.
+
+    """
+    cols, L = result.columns, result.model.layout
+    spec = {b["name"]: b for b in result.model.spec["body"]}
+    pnames = {n: i for i, n in enumerate(L.param_names)}
+    enu = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # NED -> ENU
+
+    def place(body: str, local: np.ndarray) -> np.ndarray:
+        R = quat_to_dcm(_quat(cols, body))
+        c = np.column_stack([cols[f"{body}.{k}"] for k in "xyz"])
+        return (c[:, None, :] + np.einsum("nij,kj->nki", R, local)) @ enu.T
+
+    geo: dict[str, np.ndarray] = {}
+    for q in result.quads:
+        d = q.arm
+        geo[q.name] = place(q.name, np.array([[d, 0, 0], [-d, 0, 0], [0, d, 0], [0, -d, 0]]))
+    for b in L.bodies:
+        if L.kinds[b] == "cable":
+            half = result.params[pnames[f"{b}.length"]] / 2
+            geo[b] = place(b, np.array([[0, 0, -half], [0, 0, half]]))
+    root = L.root
+    radius = float(spec.get(root, {}).get("radius", 0.5))
+    a = np.linspace(0, 2 * np.pi, 25)
+    geo[root] = place(root, np.column_stack([radius * np.cos(a), radius * np.sin(a),
+                                             np.zeros_like(a)]))
+    geo["load_centre"] = np.column_stack([cols[f"{root}.{k}"] for k in "xyz"]) @ enu.T
+    return geo
+
+
+def view_window(geo: dict[str, np.ndarray], margin: float = 0.35
+                ) -> tuple[np.ndarray, float]:
+    """Centre ``(n, 3)`` of the window per sample and its half-size [m], the same throughout.
+
+    The centre is the mean of everything drawn; the half-size covers the largest distance of
+    any drawn point from it, on any axis, over the whole flight, plus ``margin``.
+    """
+    pts = np.concatenate([g if g.ndim == 3 else g[:, None, :] for g in geo.values()], axis=1)
+    centre = pts.mean(axis=1)
+    half = float(np.abs(pts - centre[:, None, :]).max()) + margin
+    return centre, half
+
+
+def _arm_points(ends: np.ndarray, i: int, j: int) -> tuple[np.ndarray, np.ndarray]:
+    """Two arms as one polyline with a gap: front-back, then right-left."""
+    x, y = ends[:, i], ends[:, j]
+    gap = np.array([np.nan])
+    return (np.concatenate([x[:2], gap, x[2:]]), np.concatenate([y[:2], gap, y[2:]]))
+
+
+def animate(result: FlightResult, path: Path, *, fps: int = 15, max_frames: int = 180,
+            dpi: int = 80, width: float = 11.0, height: float = 4.4) -> Path:
+    """Write the flight as an animated GIF (module docstring).
+
+    Frames are spread evenly over the flight, so a long flight plays faster than real time
+    (the title says how much).
+
+    Parameters
+    ----------
+    result : FlightResult
+        The flight.
+    path : pathlib.Path
+        Output ``.gif`` file, written atomically.
+    fps, max_frames, dpi : int
+        Playback rate, frame budget and resolution (``width * dpi`` pixels wide).
+    width, height : float
+        Figure size [inch].
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    """
+    import matplotlib
+
+    with matplotlib.rc_context({"lines.antialiased": False, "patch.antialiased": False,
+                                "text.antialiased": True}):
+        return _animate(result, Path(path), fps, max_frames, dpi, width, height)
+
+
+def _grid_segments(centre: float, other: float, half: float, step: float,
+                   vertical: bool) -> list[np.ndarray]:
+    """World-fixed grid lines (every ``step`` metres) in window coordinates."""
+    first = math.ceil((centre - half) / step) * step
+    ticks = np.arange(first, centre + half + 1e-9, step) - centre
+    ends = np.array([-half, half])
+    if vertical:
+        return [np.column_stack([[x, x], ends]) for x in ticks]
+    return [np.column_stack([ends, [y, y]]) for y in ticks]
+
+
+def _grid_step(half: float) -> float:
+    """A round grid spacing giving about four to ten lines across the window."""
+    for step in (0.25, 0.5, 1.0, 2.0, 5.0, 10.0):
+        if 2 * half / step <= 10:
+            return step
+    return 20.0
+
+
+def _palette(frame, norm: Normalize):
+    """One palette for every frame: the first frame's colours, the colormap and compression.
+
+    Quantizing every frame to a fixed palette costs a fifth of an adaptive palette per frame,
+    and the cable colours not yet on screen in the first frame are in it too.
+    """
+    from PIL import Image
+
+    levels = np.linspace(norm.vmin, norm.vmax, 48)
+    strip = np.vstack([tension_colors(levels, norm), [to_rgba(COMPRESSION_COLOR)]])
+    strip = (np.repeat(strip[None, :, :3], 8, axis=0) * 255).astype(np.uint8)
+    sheet = np.asarray(frame)
+    rows = np.zeros((strip.shape[0], sheet.shape[1], 3), np.uint8) + 255
+    rows[:, :strip.shape[1]] = strip
+    both = Image.fromarray(np.vstack([sheet, rows]))
+    return both.quantize(colors=160, method=Image.Quantize.FASTOCTREE, dither=Image.Dither.NONE)
+
+
+def _overview(ax, result: FlightResult, geo: dict[str, np.ndarray]):
+    """The whole flight from above, drawn once; returns the window square and the load dot."""
+    for n, q in enumerate(result.quads):
+        p = geo[q.name].mean(axis=1)
+        ax.plot(p[:, 0], p[:, 1], color=COLORS[n % len(COLORS)], lw=1.0, alpha=0.7)
+    p = geo["load_centre"]
+    ax.plot(p[:, 0], p[:, 1], color=LOAD_COLOR, lw=1.2)
+    ax.plot(p[0, 0], p[0, 1], color=LOAD_COLOR, marker="o", mfc="white", ms=6, ls="none")
+    ax.set_title("whole flight, top view (o: start)", fontsize=10)
+    ax.set_xlabel("east [m]", fontsize=10)
+    ax.set_ylabel("north [m]", fontsize=10)
+    ax.tick_params(labelsize=9)
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.margins(0.15)
+    ax.grid(alpha=0.3)
+    window = ax.plot([], [], color="tab:red", lw=1.0, animated=True)[0]
+    here = ax.plot([], [], color=LOAD_COLOR, marker="s", ms=5, ls="none", animated=True)[0]
+    return window, here
+
+
+def _animate(result: FlightResult, path: Path, fps: int, max_frames: int, dpi: int,
+             width: float, height: float) -> Path:
+    from PIL import Image
+
+    cols, L = result.columns, result.model.layout
+    t = cols["t"]
+    duration = float(t[-1] - t[0])
+    frames = frame_indices(len(t), duration, fps, max_frames)
+    speed = duration / max(len(frames) / fps, 1e-9)
+    geo = frame_geometry(result)
+    centre, half = view_window(geo)
+    step = _grid_step(half)
+    trail_n = max(1, int(round(TRAIL_S * result.scenario.output_rate)))
+    cables = [b for b in L.bodies if L.kinds[b] == "cable"]
+    tension = np.stack([np.minimum(cols[f"{b}.tension_top"], cols[f"{b}.tension_bottom"])
+                        for b in cables], axis=1) if cables else np.zeros((len(t), 0))
+    top = float(np.nanmax(tension)) if tension.size else 1.0
+    norm = Normalize(vmin=0.0, vmax=max(top, 1e-6))
+
+    fig = _figure(width, height)
+    fig.set_dpi(dpi)
+    axes = fig.subplots(1, 3)
+    panels = []
+    for ax, (title, (i, j), xlabel, ylabel) in zip(axes, VIEWS, strict=False):
+        ax.set_title(f"{title} (grid {step:g} m, fixed to the ground)", fontsize=10)
+        ax.set_xlabel(f"{xlabel.split()[0]} from the formation centre [m]", fontsize=10)
+        ax.set_ylabel(f"{ylabel.split()[0]} from the formation centre [m]", fontsize=10)
+        ax.tick_params(labelsize=9)
+        ax.set_xlim(-half, half)
+        ax.set_ylim(-half, half)
+        ax.set_aspect("equal", adjustable="box")
+        grid = LineCollection([], colors="0.85", linewidths=0.8, animated=True)
+        ax.add_collection(grid)
+        arms = [ax.plot([], [], color=COLORS[n % len(COLORS)], lw=2.2, marker="o", ms=4,
+                        animated=True)[0] for n, _ in enumerate(result.quads)]
+        lines = LineCollection([], linewidths=2.4, animated=True)
+        ax.add_collection(lines)
+        trail = ax.plot([], [], color="0.6", lw=1.0, animated=True)[0]
+        ring = ax.plot([], [], color=LOAD_COLOR, lw=1.8, animated=True)[0]
+        dot = ax.plot([], [], color=LOAD_COLOR, marker="s", ms=5, ls="none", animated=True)[0]
+        panels.append((ax, i, j, grid, arms, lines, trail, ring, dot))
+    window, here = _overview(axes[2], result, geo)
+    bar = fig.colorbar(ScalarMappable(norm=norm, cmap=TENSION_CMAP), ax=list(axes),
+                       fraction=0.035, pad=0.02)
+    bar.set_label("cable tension [N] (least end)", fontsize=9)
+    bar.ax.tick_params(labelsize=8)
+    handles = [Line2D([], [], color=COLORS[n % len(COLORS)], lw=2.2, marker="o", ms=4,
+                      label=f"{q.name} ({'leader' if n == 0 else 'follower'})")
+               for n, q in enumerate(result.quads)]
+    handles += [Line2D([], [], color=LOAD_COLOR, lw=1.8, marker="s", ms=5, label=L.root),
+                Line2D([], [], color="0.6", lw=1.0, label=f"{L.root}, last {TRAIL_S:g} s"),
+                Line2D([], [], color=colormaps[TENSION_CMAP](0.6), lw=2.4,
+                       label="cable (colour: tension)"),
+                Line2D([], [], color=COMPRESSION_COLOR, lw=2.4, ls="--",
+                       label="cable in compression")]
+    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 6),
+               fontsize=9, frameon=False)
+    fig.suptitle(f"{result.scenario.name} (playing {speed:.1f}x real time)", fontsize=11)
+    clock = fig.text(0.01, 0.985, "", fontsize=11, va="top", animated=True)
+    square = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]]) * half
+
+    def draw(k: int) -> None:
+        push = tension[k] < -COMPRESSION_N
+        colors = tension_colors(tension[k], norm)
+        styles = ["--" if p else "-" for p in push]
+        c = centre[k]
+        past = geo["load_centre"][max(0, k - trail_n):k + 1] - c
+        for ax, i, j, grid, arms, lines, trail, ring, dot in panels:
+            grid.set_segments(_grid_segments(c[i], c[j], half, step, True)
+                              + _grid_segments(c[j], c[i], half, step, False))
+            for q, arm in zip(result.quads, arms, strict=True):
+                arm.set_data(*_arm_points(geo[q.name][k] - c, i, j))
+            lines.set_segments([(geo[b][k] - c)[:, [i, j]] for b in cables])
+            lines.set_color(colors)
+            lines.set_linestyle(styles)
+            trail.set_data(past[:, i], past[:, j])
+            load = geo[L.root][k] - c
+            ring.set_data(load[:, i], load[:, j])
+            dot.set_data([geo["load_centre"][k, i] - c[i]], [geo["load_centre"][k, j] - c[j]])
+            for artist in (grid, trail, lines, *arms, ring, dot):
+                ax.draw_artist(artist)
+        window.set_data(square[:, 0] + c[0], square[:, 1] + c[1])
+        here.set_data([geo["load_centre"][k, 0]], [geo["load_centre"][k, 1]])
+        axes[2].draw_artist(window)
+        axes[2].draw_artist(here)
+        clock.set_text(f"t = {t[k]:4.1f} s")
+        fig.draw_artist(clock)
+
+    canvas = fig.canvas
+    canvas.draw()  # the static part: axes, ticks, labels, colorbar, legend (layout solved once)
+    fig.set_layout_engine("none")
+    background = canvas.copy_from_bbox(fig.bbox)
+    palette = None
+    images = []
+    for k in frames:
+        canvas.restore_region(background)
+        draw(int(k))
+        frame = Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3])
+        if palette is None:
+            palette = _palette(frame, norm)
+        images.append(frame.quantize(palette=palette, dither=Image.Dither.NONE))
+
+    def save(tmp: str) -> None:
+        images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:],
+                       duration=round(1000 / fps), loop=0)
+
+    return atomic_write(path, save)

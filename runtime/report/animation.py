@@ -39,8 +39,8 @@ from slungload.tension import COMPRESSION_N
 if TYPE_CHECKING:
     from slungload.flight import FlightResult
 
-__all__ = ["COMPRESSION_COLOR", "TENSION_CMAP", "animate", "frame_geometry", "frame_indices",
-           "tension_colors", "view_window"]
+__all__ = ["COMPRESSION_COLOR", "TENSION_CMAP", "Scene", "animate", "frame_geometry",
+           "frame_indices", "tension_colors", "view_window"]
 
 TENSION_CMAP = "viridis"
 """Colormap of cable tension, from zero (dark) to the flight's largest tension (yellow)."""
@@ -245,106 +245,151 @@ def _overview(ax, result: FlightResult, geo: dict[str, np.ndarray]):
     return window, here
 
 
-def _animate(result: FlightResult, path: Path, fps: int, max_frames: int, dpi: int,
-             width: float, height: float) -> Path:
-    from PIL import Image
+class Scene:
+    """The animation's figure, built once, and the frames it can draw.
 
-    cols, L = result.columns, result.model.layout
-    t = cols["t"]
-    duration = float(t[-1] - t[0])
-    frames = frame_indices(len(t), duration, fps, max_frames)
-    speed = duration / max(len(frames) / fps, 1e-9)
-    geo = frame_geometry(result)
-    centre, half = view_window(geo)
-    step = _grid_step(half)
-    trail_n = max(1, int(round(TRAIL_S * result.scenario.output_rate)))
-    cables = [b for b in L.bodies if L.kinds[b] == "cable"]
-    tension = np.stack([np.minimum(cols[f"{b}.tension_top"], cols[f"{b}.tension_bottom"])
-                        for b in cables], axis=1) if cables else np.zeros((len(t), 0))
-    top = float(np.nanmax(tension)) if tension.size else 1.0
-    norm = Normalize(vmin=0.0, vmax=max(top, 1e-6))
+    Parameters
+    ----------
+    result : FlightResult
+        The flight.
+    fps, max_frames, dpi : int
+        Playback rate, frame budget and resolution.
+    width, height : float
+        Figure size [inch].
 
-    fig = _figure(width, height)
-    fig.set_dpi(dpi)
-    axes = fig.subplots(1, 3)
-    panels = []
-    for ax, (title, (i, j), xlabel, ylabel) in zip(axes, VIEWS, strict=False):
-        ax.set_title(f"{title} (grid {step:g} m, fixed to the ground)", fontsize=10)
+    Attributes
+    ----------
+    fig : matplotlib.figure.Figure
+        On an Agg canvas; :meth:`draw` leaves frame ``k`` in its buffer.
+    frames : numpy.ndarray
+        Output samples shown, in order (:func:`frame_indices`).
+    cables : list of matplotlib.collections.LineCollection
+        The cable segments of each view, one per cable body, coloured by tension.
+    norm : matplotlib.colors.Normalize
+        The tension scale of the colorbar.
+
+    """
+
+    def __init__(self, result: FlightResult, fps: int = 15, max_frames: int = 180,
+                 dpi: int = 80, width: float = 11.0, height: float = 4.4):
+        cols, L = result.columns, result.model.layout
+        self.result, self.t = result, cols["t"]
+        duration = float(self.t[-1] - self.t[0])
+        self.frames = frame_indices(len(self.t), duration, fps, max_frames)
+        self.speed = duration / max(len(self.frames) / fps, 1e-9)
+        self.geo = geo = frame_geometry(result)
+        self.centre, self.half = view_window(geo)
+        self.step = _grid_step(self.half)
+        self.trail_n = max(1, int(round(TRAIL_S * result.scenario.output_rate)))
+        self.bodies = [b for b in L.bodies if L.kinds[b] == "cable"]
+        self.tension = (np.stack([np.minimum(cols[f"{b}.tension_top"],
+                                             cols[f"{b}.tension_bottom"])
+                                  for b in self.bodies], axis=1)
+                        if self.bodies else np.zeros((len(self.t), 0)))
+        # The colour scale ends at the 99.5th percentile: a short spike does not darken the rest.
+        top = float(np.percentile(self.tension, 99.5)) if self.tension.size else 1.0
+        self.norm = Normalize(vmin=0.0, vmax=max(top, 1e-6))
+        self.fig = fig = _figure(width, height)
+        fig.set_dpi(dpi)
+        self.axes = fig.subplots(1, 3)
+        self.panels = [self._panel(ax, view) for ax, view in zip(self.axes, VIEWS, strict=False)]
+        self.cables = [p[5] for p in self.panels]
+        self.window, self.here = _overview(self.axes[2], result, geo)
+        bar = fig.colorbar(ScalarMappable(norm=self.norm, cmap=TENSION_CMAP),
+                           ax=list(self.axes), fraction=0.035, pad=0.02, extend="max")
+        bar.set_label("cable tension [N] (least end)", fontsize=9)
+        bar.ax.tick_params(labelsize=8)
+        fig.legend(handles=self._handles(), loc="outside lower center", ncol=6, fontsize=9,
+                   frameon=False)
+        fig.suptitle(f"{result.scenario.name} (playing {self.speed:.1f}x real time)",
+                     fontsize=11)
+        self.clock = fig.text(0.01, 0.985, "", fontsize=11, va="top", animated=True)
+        self.square = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]]) * self.half
+        fig.canvas.draw()  # the static part: axes, ticks, labels, colorbar, legend, overview
+        fig.set_layout_engine("none")  # the layout is solved once, not per frame
+        self.background = fig.canvas.copy_from_bbox(fig.bbox)
+
+    def _panel(self, ax, view) -> tuple:
+        title, (i, j), xlabel, ylabel = view
+        ax.set_title(f"{title} (grid {self.step:g} m, fixed to the ground)", fontsize=10)
         ax.set_xlabel(f"{xlabel.split()[0]} from the formation centre [m]", fontsize=10)
         ax.set_ylabel(f"{ylabel.split()[0]} from the formation centre [m]", fontsize=10)
         ax.tick_params(labelsize=9)
-        ax.set_xlim(-half, half)
-        ax.set_ylim(-half, half)
+        ax.set_xlim(-self.half, self.half)
+        ax.set_ylim(-self.half, self.half)
         ax.set_aspect("equal", adjustable="box")
         grid = LineCollection([], colors="0.85", linewidths=0.8, animated=True)
         ax.add_collection(grid)
         arms = [ax.plot([], [], color=COLORS[n % len(COLORS)], lw=2.2, marker="o", ms=4,
-                        animated=True)[0] for n, _ in enumerate(result.quads)]
+                        animated=True)[0] for n, _ in enumerate(self.result.quads)]
         lines = LineCollection([], linewidths=2.4, animated=True)
         ax.add_collection(lines)
         trail = ax.plot([], [], color="0.6", lw=1.0, animated=True)[0]
         ring = ax.plot([], [], color=LOAD_COLOR, lw=1.8, animated=True)[0]
         dot = ax.plot([], [], color=LOAD_COLOR, marker="s", ms=5, ls="none", animated=True)[0]
-        panels.append((ax, i, j, grid, arms, lines, trail, ring, dot))
-    window, here = _overview(axes[2], result, geo)
-    bar = fig.colorbar(ScalarMappable(norm=norm, cmap=TENSION_CMAP), ax=list(axes),
-                       fraction=0.035, pad=0.02)
-    bar.set_label("cable tension [N] (least end)", fontsize=9)
-    bar.ax.tick_params(labelsize=8)
-    handles = [Line2D([], [], color=COLORS[n % len(COLORS)], lw=2.2, marker="o", ms=4,
-                      label=f"{q.name} ({'leader' if n == 0 else 'follower'})")
-               for n, q in enumerate(result.quads)]
-    handles += [Line2D([], [], color=LOAD_COLOR, lw=1.8, marker="s", ms=5, label=L.root),
-                Line2D([], [], color="0.6", lw=1.0, label=f"{L.root}, last {TRAIL_S:g} s"),
-                Line2D([], [], color=colormaps[TENSION_CMAP](0.6), lw=2.4,
-                       label="cable (colour: tension)"),
-                Line2D([], [], color=COMPRESSION_COLOR, lw=2.4, ls="--",
-                       label="cable in compression")]
-    fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 6),
-               fontsize=9, frameon=False)
-    fig.suptitle(f"{result.scenario.name} (playing {speed:.1f}x real time)", fontsize=11)
-    clock = fig.text(0.01, 0.985, "", fontsize=11, va="top", animated=True)
-    square = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]]) * half
+        return ax, i, j, grid, arms, lines, trail, ring, dot
 
-    def draw(k: int) -> None:
-        push = tension[k] < -COMPRESSION_N
-        colors = tension_colors(tension[k], norm)
-        styles = ["--" if p else "-" for p in push]
-        c = centre[k]
-        past = geo["load_centre"][max(0, k - trail_n):k + 1] - c
-        for ax, i, j, grid, arms, lines, trail, ring, dot in panels:
+    def _handles(self) -> list[Line2D]:
+        root = self.result.model.layout.root
+        handles = [Line2D([], [], color=COLORS[n % len(COLORS)], lw=2.2, marker="o", ms=4,
+                          label=f"{q.name} ({'leader' if n == 0 else 'follower'})")
+                   for n, q in enumerate(self.result.quads)]
+        return handles + [
+            Line2D([], [], color=LOAD_COLOR, lw=1.8, marker="s", ms=5, label=root),
+            Line2D([], [], color="0.6", lw=1.0, label=f"{root}, last {TRAIL_S:g} s"),
+            Line2D([], [], color=colormaps[TENSION_CMAP](0.6), lw=2.4,
+                   label="cable (colour: tension)"),
+            Line2D([], [], color=COMPRESSION_COLOR, lw=2.4, ls="--",
+                   label="cable in compression")]
+
+    def draw(self, k: int) -> None:
+        """Draw output sample ``k`` on the static background (the canvas buffer holds it)."""
+        geo, c, half, step = self.geo, self.centre[k], self.half, self.step
+        root = self.result.model.layout.root
+        self.fig.canvas.restore_region(self.background)
+        colors = tension_colors(self.tension[k], self.norm)
+        styles = ["--" if p else "-" for p in self.tension[k] < -COMPRESSION_N]
+        past = geo["load_centre"][max(0, k - self.trail_n):k + 1] - c
+        for ax, i, j, grid, arms, lines, trail, ring, dot in self.panels:
             grid.set_segments(_grid_segments(c[i], c[j], half, step, True)
                               + _grid_segments(c[j], c[i], half, step, False))
-            for q, arm in zip(result.quads, arms, strict=True):
+            for q, arm in zip(self.result.quads, arms, strict=True):
                 arm.set_data(*_arm_points(geo[q.name][k] - c, i, j))
-            lines.set_segments([(geo[b][k] - c)[:, [i, j]] for b in cables])
+            lines.set_segments([(geo[b][k] - c)[:, [i, j]] for b in self.bodies])
             lines.set_color(colors)
             lines.set_linestyle(styles)
             trail.set_data(past[:, i], past[:, j])
-            load = geo[L.root][k] - c
+            load = geo[root][k] - c
             ring.set_data(load[:, i], load[:, j])
             dot.set_data([geo["load_centre"][k, i] - c[i]], [geo["load_centre"][k, j] - c[j]])
             for artist in (grid, trail, lines, *arms, ring, dot):
                 ax.draw_artist(artist)
-        window.set_data(square[:, 0] + c[0], square[:, 1] + c[1])
-        here.set_data([geo["load_centre"][k, 0]], [geo["load_centre"][k, 1]])
-        axes[2].draw_artist(window)
-        axes[2].draw_artist(here)
-        clock.set_text(f"t = {t[k]:4.1f} s")
-        fig.draw_artist(clock)
+        self.window.set_data(self.square[:, 0] + c[0], self.square[:, 1] + c[1])
+        self.here.set_data([geo["load_centre"][k, 0]], [geo["load_centre"][k, 1]])
+        self.axes[2].draw_artist(self.window)
+        self.axes[2].draw_artist(self.here)
+        self.clock.set_text(f"t = {self.t[k]:4.1f} s")
+        self.fig.draw_artist(self.clock)
 
-    canvas = fig.canvas
-    canvas.draw()  # the static part: axes, ticks, labels, colorbar, legend (layout solved once)
-    fig.set_layout_engine("none")
-    background = canvas.copy_from_bbox(fig.bbox)
+    def image(self):
+        """The canvas as a Pillow RGB image."""
+        from PIL import Image
+
+        return Image.fromarray(np.asarray(self.fig.canvas.buffer_rgba())[..., :3])
+
+
+def _animate(result: FlightResult, path: Path, fps: int, max_frames: int, dpi: int,
+             width: float, height: float) -> Path:
+    from PIL import Image
+
+    scene = Scene(result, fps, max_frames, dpi, width, height)
     palette = None
     images = []
-    for k in frames:
-        canvas.restore_region(background)
-        draw(int(k))
-        frame = Image.fromarray(np.asarray(canvas.buffer_rgba())[..., :3])
+    for k in scene.frames:
+        scene.draw(int(k))
+        frame = scene.image()
         if palette is None:
-            palette = _palette(frame, norm)
+            palette = _palette(frame, scene.norm)
         images.append(frame.quantize(palette=palette, dither=Image.Dither.NONE))
 
     def save(tmp: str) -> None:

@@ -30,9 +30,24 @@ LOAD_COLOR = "black"
 STYLES = ("-", "--", ":", "-.")
 
 
-def _figure(width: float, height: float) -> Figure:
-    fig = Figure(figsize=(width, height), layout="constrained")
+def _figure(width: float, height: float, layout: str | None = "constrained") -> Figure:
+    fig = Figure(figsize=(width, height), layout=layout)
     FigureCanvasAgg(fig)
+    return fig
+
+
+def _fixed(width: float, height: float, *, left: float = 0.95, right: float = 0.2,
+           bottom: float = 0.55, top: float = 0.5, hspace: float = 0.12,
+           wspace: float = 0.2) -> Figure:
+    """A figure with fixed margins in inches (no layout engine).
+
+    Solving a constrained layout measures every tick label, twice, on every save: about 40 %
+    of the time of a figure here. The time-series figures have predictable labels, so their
+    margins are fixed instead; call ``fig.subplots`` (or ``add_gridspec``) on it as usual.
+    """
+    fig = _figure(width, height, layout=None)
+    fig.subplots_adjust(left=left / width, right=1 - right / width, bottom=bottom / height,
+                        top=1 - top / height, hspace=hspace, wspace=wspace)
     return fig
 
 
@@ -42,7 +57,9 @@ def _atomic_save(path: Path, save: Callable[[str], None]) -> Path:
 
 
 def _savefig(fig: Figure, path: Path, dpi: int = 110) -> Path:
-    return _atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=dpi))
+    # zlib level 3: a fifth faster than the default 6, files about 10 % larger.
+    return _atomic_save(path, lambda tmp: fig.savefig(tmp, dpi=dpi,
+                                                      pil_kwargs={"compress_level": 3}))
 
 
 def _enu(cols: dict[str, np.ndarray], body: str) -> np.ndarray:
@@ -62,7 +79,7 @@ def leader_velocity(result: FlightResult, path: Path) -> Path:
     """Leader velocities and heading against their references (paper Figures 3 and 9)."""
     cols, q = result.columns, result.leader
     t = cols["t"]
-    fig = _figure(8, 7)
+    fig = _fixed(8, 7)
     axes = fig.subplots(4, 1, sharex=True)
     for ax, k, label in zip(axes[:3], ("vx", "vy", "vz"),
                             ("v_x north [m/s]", "v_y east [m/s]", "v_z down [m/s]"), strict=True):
@@ -91,14 +108,19 @@ def _roles(result: FlightResult) -> list[tuple[str, str]]:
 
 
 def paths_3d(result: FlightResult, path: Path) -> Path:
-    """Paths of the quadrotors and the load: 3-D, top and side views (paper Figures 4 and 10).
+    """Write :func:`paths_figure` to ``path`` (paper Figures 4 and 10)."""
+    return _savefig(paths_figure(result), path)
+
+
+def paths_figure(result: FlightResult) -> Figure:
+    """Paths of the quadrotors and the load: 3-D, top and side views.
 
     Each view has its own scale per axis, so a climb of a few metres over a flight of tens of
     metres shows; the top view alone keeps east and north at one scale (the turn's true shape).
     Hollow circles mark the starts, filled ones the ends.
     """
     cols = result.columns
-    fig = _figure(13, 5.2)
+    fig = _fixed(13, 5.2, left=0.1, right=0.15, bottom=1.0, top=0.7, wspace=0.25)
     grid = fig.add_gridspec(1, 3, width_ratios=(1.3, 1, 1))
     ax3 = fig.add_subplot(grid[0], projection="3d")
     top = fig.add_subplot(grid[1])
@@ -136,20 +158,26 @@ def paths_3d(result: FlightResult, path: Path) -> Path:
     handles += [Line2D([], [], marker="o", ms=7, mfc="white", mec="k", ls="none"),
                 Line2D([], [], marker="o", ms=6, color="k", ls="none")]
     labels += ["start", "end"]
-    fig.legend(handles, labels, loc="outside lower center", ncol=len(labels), fontsize=9)
+    fig.legend(handles, labels, loc="lower center", bbox_to_anchor=(0.5, 0.0),
+               ncol=len(labels), fontsize=9)
     fig.suptitle(f"{result.scenario.name}: quadrotor and load paths")
-    return _savefig(fig, path)
+    return fig
 
 
 def formation_errors(result: FlightResult, path: Path) -> Path:
-    """Formation errors of every follower (paper Figures 5, 11 and 12).
+    """Write :func:`formation_figure` to ``path`` (paper Figures 5, 11 and 12)."""
+    return _savefig(formation_figure(result), path)
+
+
+def formation_figure(result: FlightResult) -> Figure:
+    """Formation errors of every follower against time.
 
     Each follower has its colour (that of the animation and the paths) and its line style, so
     followers whose errors coincide (symmetric formations) still tell apart.
     """
     cols = result.columns
     t = cols["t"]
-    fig = _figure(8, 7.4)
+    fig = _fixed(8, 7.4, bottom=1.05)
     axes = fig.subplots(4, 1, sharex=True)
     labels = ("dx north [m]", "dy east [m]", "dz down [m]", "dpsi [deg]")
     for i, q in enumerate(result.followers):
@@ -165,17 +193,17 @@ def formation_errors(result: FlightResult, path: Path) -> Path:
         ax.axhline(0.0, color="k", lw=0.6)
     axes[-1].set_xlabel("time [s]")
     if result.followers:
-        fig.legend(loc="outside lower center", ncol=len(result.followers), fontsize=9,
-                   title="follower (colour and line style)", title_fontsize=9)
+        fig.legend(loc="lower center", bbox_to_anchor=(0.5, 0.0), ncol=len(result.followers),
+                   fontsize=9, title="follower (colour and line style)", title_fontsize=9)
     fig.suptitle(f"{result.scenario.name}: formation error (leader + offset - follower, eq. 29)")
-    return _savefig(fig, path)
+    return fig
 
 
 def load_angles(result: FlightResult, path: Path) -> Path:
     """Swing, rock and heading of the load, and the cable tilts (paper Figures 6 and 13)."""
     cols, L = result.columns, result.model.layout
     t = cols["t"]
-    fig = _figure(8, 6.5)
+    fig = _fixed(8, 6.5)
     axes = fig.subplots(4, 1, sharex=True)
     for ax, k, label in zip(axes[:3], ("swing", "rock", "heading"),
                             ("swing theta [deg]", "rock phi [deg]", "heading psi [deg]"),
@@ -209,7 +237,12 @@ def commanded_differs(result: FlightResult, quad: str, tol_rpm: float = 1.0) -> 
 
 
 def rotor_speeds(result: FlightResult, quad: str, path: Path) -> Path:
-    """Rotor speeds of one quadrotor, one panel per rotor, with the limits (Figures 7, 8, 14-16).
+    """Write :func:`rotor_figure` to ``path`` (paper Figures 7, 8 and 14-16)."""
+    return _savefig(rotor_figure(result, quad), path)
+
+
+def rotor_figure(result: FlightResult, quad: str) -> Figure:
+    """Rotor speeds of one quadrotor, one panel per rotor, with the limits.
 
     Where the controller asks for more (or less) than the rotors can give, the commanded speed
     is drawn (wide, grey, underneath) beside the delivered one and the saturated steps are
@@ -219,7 +252,7 @@ def rotor_speeds(result: FlightResult, quad: str, path: Path) -> Path:
     setup = next(q for q in result.quads if q.name == quad)
     t = cols["t"]
     both = commanded_differs(result, quad)
-    fig = _figure(9, 5.6)
+    fig = _fixed(9, 5.8, bottom=1.05, hspace=0.22, wspace=0.06)
     axes = fig.subplots(2, 2, sharex=True, sharey=True).ravel()
     sat = cols[f"{quad}.saturated"] > 0
     hover = math.sqrt(setup.trim / 4 / setup.k_f)
@@ -245,9 +278,9 @@ def rotor_speeds(result: FlightResult, quad: str, path: Path) -> Path:
     for ax in axes[::2]:
         ax.set_ylabel("rotor speed [rpm]")
     role = "leader" if quad == result.leader else "follower"
-    fig.legend(loc="outside lower center", ncol=3, fontsize=9)
+    fig.legend(loc="lower center", bbox_to_anchor=(0.5, 0.0), ncol=3, fontsize=9)
     fig.suptitle(f"{s.name}: rotor speeds of {quad} ({role})")
-    return _savefig(fig, path)
+    return fig
 
 
 CONTROLLER_LABELS = {"lqt": "LQT + guidance", "lqr": "full-formation LQR"}
@@ -273,7 +306,7 @@ def comparison(comp: Comparison, path: Path) -> Path:
     first = runs[0][1]
     cables = list(cable_chains(first.model))
     followers = first.followers
-    fig = _figure(8, 8 if followers else 3.2)
+    fig = _fixed(8, 8 if followers else 3.2, left=1.05, bottom=0.55 if followers else 0.6)
     axes = np.atleast_1d(fig.subplots(4 if followers else 1, 1, sharex=True))
     for i, (name, r) in enumerate(runs):
         cols, color = r.columns, COLORS[i % len(COLORS)]

@@ -168,6 +168,30 @@ def test_targets_verdicts():
     assert notes["paper-two-quad closed loop >= 500x real time (c)"].startswith("met: 600x")
 
 
+def test_main_job_splits_the_run_at_its_stage_lines():
+    from slungload.bench.main_job import stage_times
+
+    lines = [(1.0, "slungload: flying paper-two-quad (30 s simulated, two_quad, LQT)"),
+             (1.5, "slungload: flying the controller comparison (LQR)"),
+             (3.0, "slungload: warning: cable1 is in compression"),  # not a stage
+             (4.0, "slungload: drawing the figures"),
+             (4.5, "some progress bar"),
+             (6.0, "slungload: animating flight.gif"),
+             (9.0, "slungload: done in 9.0 s; open out/report.md")]
+    t = stage_times(lines, start=0.0, end=9.5)
+    assert t == {"flight": 4.0, "figures": 2.0, "animation": 3.0, "rest": 0.5, "total": 9.5}
+    assert sum(v for k, v in t.items() if k != "total") == t["total"]
+
+
+def test_main_job_part_and_its_targets():
+    assert bench._parts("main-job,simulate") == ["main-job", "main-job"]
+    t = core.Table()
+    bench._main_job_targets(t, {"total": 7.5, "animation": 4.5}, ran=True)
+    notes = {r.case: r.note for r in t.rows}
+    assert notes["simulate paper-two-quad (figures + animation) < 10 s warm"].startswith("met")
+    assert notes["animation <= 4 s warm"].startswith("NOT met")
+
+
 @pytest.mark.parametrize("argv", [["--parts", "bogus"], ["--repeats", "0"],
                                   ["--slow-repeats", "x"]])
 def test_bad_options_are_one_line_errors(argv, capsys):

@@ -39,8 +39,8 @@ from slungload.tension import COMPRESSION_N
 if TYPE_CHECKING:
     from slungload.flight import FlightResult
 
-__all__ = ["COMPRESSION_COLOR", "TENSION_CMAP", "Scene", "animate", "frame_geometry",
-           "frame_indices", "tension_colors", "view_window"]
+__all__ = ["COMPRESSION_COLOR", "TENSION_CMAP", "Scene", "animate", "frame_delay_ms",
+           "frame_geometry", "frame_indices", "tension_colors", "view_window"]
 
 TENSION_CMAP = "viridis"
 """Colormap of cable tension, from zero (dark) to the flight's largest tension (yellow)."""
@@ -157,7 +157,16 @@ def _arm_points(ends: np.ndarray, i: int, j: int) -> tuple[np.ndarray, np.ndarra
     return (np.concatenate([x[:2], gap, x[2:]]), np.concatenate([y[:2], gap, y[2:]]))
 
 
-def animate(result: FlightResult, path: Path, *, fps: int = 15, max_frames: int = 180,
+def frame_delay_ms(fps: float) -> int:
+    """Delay of one GIF frame [ms] for ``fps``: GIF stores hundredths of a second (>= 2).
+
+    ``1000 / fps`` is rounded to a multiple of 10 ms, so the GIF plays at the rate it says
+    (15 fps would silently play at 16.7); the title's speed-up uses the rounded rate.
+    """
+    return int(max(2, round(100 / fps)) * 10)
+
+
+def animate(result: FlightResult, path: Path, *, fps: int = 20, max_frames: int = 200,
             dpi: int = 80, width: float = 11.0, height: float = 4.4) -> Path:
     """Write the flight as an animated GIF (module docstring).
 
@@ -270,13 +279,14 @@ class Scene:
 
     """
 
-    def __init__(self, result: FlightResult, fps: int = 15, max_frames: int = 180,
+    def __init__(self, result: FlightResult, fps: int = 20, max_frames: int = 200,
                  dpi: int = 80, width: float = 11.0, height: float = 4.4):
         cols, L = result.columns, result.model.layout
         self.result, self.t = result, cols["t"]
         duration = float(self.t[-1] - self.t[0])
         self.frames = frame_indices(len(self.t), duration, fps, max_frames)
-        self.speed = duration / max(len(self.frames) / fps, 1e-9)
+        self.delay_ms = frame_delay_ms(fps)
+        self.speed = duration / max(len(self.frames) * self.delay_ms / 1000, 1e-9)
         self.geo = geo = frame_geometry(result)
         self.centre, self.half = view_window(geo)
         self.step = _grid_step(self.half)
@@ -394,6 +404,6 @@ def _animate(result: FlightResult, path: Path, fps: int, max_frames: int, dpi: i
 
     def save(tmp: str) -> None:
         images[0].save(tmp, format="GIF", save_all=True, append_images=images[1:],
-                       duration=round(1000 / fps), loop=0)
+                       duration=scene.delay_ms, loop=0)
 
     return atomic_write(path, save)

@@ -154,6 +154,9 @@ COLUMN_FAMILIES: tuple[ColumnFamily, ...] = (
     ColumnFamily("quad", ("rpm1", "rpm2", "rpm3", "rpm4"), "rpm",
                  "rotor speed as applied (revolutions per minute, f = k_f rpm^2)", "-",
                  "flight"),
+    ColumnFamily("quad", ("rpm_cmd1", "rpm_cmd2", "rpm_cmd3", "rpm_cmd4"), "rpm",
+                 "rotor speed the controller asked for, before saturation (beyond the limit "
+                 "where it saturates; 0 where it asks for a negative thrust)", "-", "flight"),
     ColumnFamily("quad", ("saturated",), "1", "number of rotors clipped at their limit (0-4)",
                  "-", "flight"),
     ColumnFamily("quad", ("phi", "theta", "psi"), "rad",

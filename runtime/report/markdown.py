@@ -192,7 +192,9 @@ def _metrics(result: FlightResult) -> list[str]:
     for q, r in S["rotors"].items():
         out.append(f"| {q} peak rotor speeds, delivered | "
                    f"{', '.join(f'{x:.0f}' for x in r['peak_rpm'])} rpm |")
-        if "peak_command_rpm" in r:
+        cmd = r.get("peak_command_rpm")
+        if cmd is not None and max(abs(a - b) for a, b in zip(cmd, r["peak_rpm"],
+                                                                 strict=True)) > 0.5:
             out.append(f"| {q} peak rotor speeds, commanded | "
                        f"{', '.join(f'{x:.0f}' for x in r['peak_command_rpm'])} rpm |")
         out.append(f"| {q} time saturated per rotor | "

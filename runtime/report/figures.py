@@ -17,6 +17,7 @@ import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
+from matplotlib.ticker import MaxNLocator
 
 from slungload.files import atomic_write
 from slungload.tension import cable_chains
@@ -120,7 +121,7 @@ def paths_figure(result: FlightResult) -> Figure:
     Hollow circles mark the starts, filled ones the ends.
     """
     cols = result.columns
-    fig = _fixed(13, 5.2, left=0.1, right=0.15, bottom=1.0, top=0.7, wspace=0.25)
+    fig = _fixed(13, 5.2, left=0.3, right=0.15, bottom=1.0, top=0.7, wspace=0.25)
     grid = fig.add_gridspec(1, 3, width_ratios=(1.3, 1, 1))
     ax3 = fig.add_subplot(grid[0], projection="3d")
     top = fig.add_subplot(grid[1])
@@ -144,7 +145,9 @@ def paths_figure(result: FlightResult) -> Figure:
     ax3.set_zlabel("altitude [m]")
     ax3.set_title("3-D (scale per axis)")
     ax3.view_init(elev=22, azim=-25)
-    ax3.set_box_aspect(None, zoom=0.82)
+    ax3.set_box_aspect(None, zoom=0.95)
+    for axis in (ax3.xaxis, ax3.yaxis, ax3.zaxis):
+        axis.set_major_locator(MaxNLocator(5))
     top.set_aspect("equal", adjustable="datalim")
     top.set_xlabel("east [m]")
     top.set_ylabel("north [m]")

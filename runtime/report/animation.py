@@ -4,11 +4,12 @@ Three panels side by side: a top view (east right, north up) and a side view (no
 altitude up), each a fixed-size window that follows the formation (axes in metres from the
 formation's centre, under a grid fixed to the ground that scrolls as the formation flies), so
 the swing stays visible however far it flies; and the whole flight from above, with the window
-on it. Every quadrotor is its arms with a dot per rotor, in its own
-colour; the load is its ring and centre, with a faint trail of its last three seconds. Each
-cable (each link of a split cable) is coloured by its least end tension on a colormap with a
-colorbar; a cable in compression (tension below ``-COMPRESSION_N``, a rod pushing, which no
-rope can do) is drawn in :data:`COMPRESSION_COLOR` and dashed.
+on it. Every quadrotor is its arms with a dot per rotor, in its own colour; the load is its
+ring and centre, with a faint trail of its last three seconds. Each cable (each link of a
+split cable) is coloured by its least end tension on a colormap with a colorbar (zero to the
+flight's 99.5th percentile, so one snatch does not darken the rest); a cable in compression
+(tension below ``-COMPRESSION_N``, a rod pushing, which no rope can do) is drawn in
+:data:`COMPRESSION_COLOR` and dashed.
 
 Speed: everything that does not move (axes, ticks, labels, colorbar, legend, the overview's
 paths) is drawn once, with the layout solved once; per frame the background is restored and
@@ -32,15 +33,21 @@ from matplotlib.colors import Normalize, to_rgba
 from matplotlib.lines import Line2D
 
 from slungload.files import atomic_write
-from slungload.report.figures import COLORS, LOAD_COLOR, _figure, _quat
-from slungload.rotation import quat_to_dcm
+from slungload.report.figures import COLORS, LOAD_COLOR, _figure
+from slungload.report.geometry import (
+    arm_points,
+    frame_geometry,
+    grid_segments,
+    grid_step,
+    view_window,
+)
 from slungload.tension import COMPRESSION_N
 
 if TYPE_CHECKING:
     from slungload.flight import FlightResult
 
 __all__ = ["COMPRESSION_COLOR", "TENSION_CMAP", "Scene", "animate", "frame_delay_ms",
-           "frame_geometry", "frame_indices", "tension_colors", "view_window"]
+           "frame_indices", "tension_colors"]
 
 TENSION_CMAP = "viridis"
 """Colormap of cable tension, from zero (dark) to the flight's largest tension (yellow)."""
@@ -99,64 +106,6 @@ def tension_colors(tension: np.ndarray, norm: Normalize, cmap: str = TENSION_CMA
     return rgba
 
 
-def frame_geometry(result: FlightResult) -> dict[str, np.ndarray]:
-    """World east-north-up points to draw at every output sample.
-
-    Returns
-    -------
-    dict
-        Per quadrotor ``(n, 4, 3)`` arm ends (front, back, right, left); per cable body
-        ``(n, 2, 3)`` top and bottom; the load ``(n, 25, 3)`` ring and ``load_centre``
-        ``(n, 3)``.
-
-    """
-    cols, L = result.columns, result.model.layout
-    spec = {b["name"]: b for b in result.model.spec["body"]}
-    pnames = {n: i for i, n in enumerate(L.param_names)}
-    enu = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # NED -> ENU
-
-    def place(body: str, local: np.ndarray) -> np.ndarray:
-        R = quat_to_dcm(_quat(cols, body))
-        c = np.column_stack([cols[f"{body}.{k}"] for k in "xyz"])
-        return (c[:, None, :] + np.einsum("nij,kj->nki", R, local)) @ enu.T
-
-    geo: dict[str, np.ndarray] = {}
-    for q in result.quads:
-        d = q.arm
-        geo[q.name] = place(q.name, np.array([[d, 0, 0], [-d, 0, 0], [0, d, 0], [0, -d, 0]]))
-    for b in L.bodies:
-        if L.kinds[b] == "cable":
-            half = result.params[pnames[f"{b}.length"]] / 2
-            geo[b] = place(b, np.array([[0, 0, -half], [0, 0, half]]))
-    root = L.root
-    radius = float(spec.get(root, {}).get("radius", 0.5))
-    a = np.linspace(0, 2 * np.pi, 25)
-    geo[root] = place(root, np.column_stack([radius * np.cos(a), radius * np.sin(a),
-                                             np.zeros_like(a)]))
-    geo["load_centre"] = np.column_stack([cols[f"{root}.{k}"] for k in "xyz"]) @ enu.T
-    return geo
-
-
-def view_window(geo: dict[str, np.ndarray], margin: float = 0.35
-                ) -> tuple[np.ndarray, float]:
-    """Centre ``(n, 3)`` of the window per sample and its half-size [m], the same throughout.
-
-    The centre is the mean of everything drawn; the half-size covers the largest distance of
-    any drawn point from it, on any axis, over the whole flight, plus ``margin``.
-    """
-    pts = np.concatenate([g if g.ndim == 3 else g[:, None, :] for g in geo.values()], axis=1)
-    centre = pts.mean(axis=1)
-    half = float(np.abs(pts - centre[:, None, :]).max()) + margin
-    return centre, half
-
-
-def _arm_points(ends: np.ndarray, i: int, j: int) -> tuple[np.ndarray, np.ndarray]:
-    """Two arms as one polyline with a gap: front-back, then right-left."""
-    x, y = ends[:, i], ends[:, j]
-    gap = np.array([np.nan])
-    return (np.concatenate([x[:2], gap, x[2:]]), np.concatenate([y[:2], gap, y[2:]]))
-
-
 def frame_delay_ms(fps: float) -> int:
     """Delay of one GIF frame [ms] for ``fps``: GIF stores hundredths of a second (>= 2).
 
@@ -195,25 +144,6 @@ def animate(result: FlightResult, path: Path, *, fps: int = 20, max_frames: int 
     with matplotlib.rc_context({"lines.antialiased": False, "patch.antialiased": False,
                                 "text.antialiased": True}):
         return _animate(result, Path(path), fps, max_frames, dpi, width, height)
-
-
-def _grid_segments(centre: float, other: float, half: float, step: float,
-                   vertical: bool) -> list[np.ndarray]:
-    """World-fixed grid lines (every ``step`` metres) in window coordinates."""
-    first = math.ceil((centre - half) / step) * step
-    ticks = np.arange(first, centre + half + 1e-9, step) - centre
-    ends = np.array([-half, half])
-    if vertical:
-        return [np.column_stack([[x, x], ends]) for x in ticks]
-    return [np.column_stack([ends, [y, y]]) for y in ticks]
-
-
-def _grid_step(half: float) -> float:
-    """A round grid spacing giving about four to ten lines across the window."""
-    for step in (0.25, 0.5, 1.0, 2.0, 5.0, 10.0):
-        if 2 * half / step <= 10:
-            return step
-    return 20.0
 
 
 def _palette(frame, norm: Normalize):
@@ -289,7 +219,7 @@ class Scene:
         self.speed = duration / max(len(self.frames) * self.delay_ms / 1000, 1e-9)
         self.geo = geo = frame_geometry(result)
         self.centre, self.half = view_window(geo)
-        self.step = _grid_step(self.half)
+        self.step = grid_step(self.half)
         self.trail_n = max(1, int(round(TRAIL_S * result.scenario.output_rate)))
         self.bodies = [b for b in L.bodies if L.kinds[b] == "cable"]
         self.tension = (np.stack([np.minimum(cols[f"{b}.tension_top"],
@@ -361,10 +291,10 @@ class Scene:
         styles = ["--" if p else "-" for p in self.tension[k] < -COMPRESSION_N]
         past = geo["load_centre"][max(0, k - self.trail_n):k + 1] - c
         for ax, i, j, grid, arms, lines, trail, ring, dot in self.panels:
-            grid.set_segments(_grid_segments(c[i], c[j], half, step, True)
-                              + _grid_segments(c[j], c[i], half, step, False))
+            grid.set_segments(grid_segments(c[i], c[j], half, step, True)
+                              + grid_segments(c[j], c[i], half, step, False))
             for q, arm in zip(self.result.quads, arms, strict=True):
-                arm.set_data(*_arm_points(geo[q.name][k] - c, i, j))
+                arm.set_data(*arm_points(geo[q.name][k] - c, i, j))
             lines.set_segments([(geo[b][k] - c)[:, [i, j]] for b in self.bodies])
             lines.set_color(colors)
             lines.set_linestyle(styles)

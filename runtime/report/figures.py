@@ -68,10 +68,6 @@ def _enu(cols: dict[str, np.ndarray], body: str) -> np.ndarray:
     return np.column_stack([cols[f"{body}.y"], cols[f"{body}.x"], -cols[f"{body}.z"]])
 
 
-def _quat(cols: dict[str, np.ndarray], body: str) -> np.ndarray:
-    return np.column_stack([cols[f"{body}.q{c}"] for c in "wxyz"])
-
-
 # ---------------------------------------------------------------------------------------------
 # Figures
 

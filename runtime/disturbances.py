@@ -31,7 +31,6 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import scipy.linalg
-import scipy.signal
 
 FT = 0.3048
 """Metres per foot."""
@@ -103,6 +102,8 @@ class Turbulence:
 
     def sample(self, n: int, dt: float) -> np.ndarray:
         """``n`` samples ``(u, v, w)`` every ``dt`` seconds, stationary from the start, (n, 3)."""
+        from scipy import signal  # here, not at import: ~0.8 s, and only turbulence needs it
+
         rng = np.random.default_rng(self.seed)
         V = self.passing_speed()
         out = np.empty((n, 3))
@@ -124,11 +125,11 @@ class Turbulence:
             e = rng.standard_normal((n, m)) @ Lq.T
             impulse = np.zeros(n + 1)
             impulse[0] = 1.0
-            b, a = scipy.signal.ss2tf(Ad, x0[:, None], C[None, :], np.zeros((1, 1)))
-            y = scipy.signal.lfilter(b[0], a, impulse)[1:]
+            b, a = signal.ss2tf(Ad, x0[:, None], C[None, :], np.zeros((1, 1)))
+            y = signal.lfilter(b[0], a, impulse)[1:]
             for j in range(m):
-                b, a = scipy.signal.ss2tf(Ad, np.eye(m)[:, [j]], C[None, :], np.zeros((1, 1)))
-                y += scipy.signal.lfilter(b[0], a, e[:, j])
+                b, a = signal.ss2tf(Ad, np.eye(m)[:, [j]], C[None, :], np.zeros((1, 1)))
+                y += signal.lfilter(b[0], a, e[:, j])
             out[:, k] = y * (s / math.sqrt(float(C @ P @ C)))  # output variance sigma^2
         return out
 

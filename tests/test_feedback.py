@@ -39,3 +39,13 @@ def test_quiet_silences_the_stages(tmp_path):
     proc = run(tmp_path, "--quiet", cache=tmp_path / "cache")
     assert proc.stderr == ""
     assert proc.stdout.splitlines()[-1].startswith("wrote ")
+
+
+def test_a_closed_pipe_is_not_a_traceback():
+    """``slungload gains --json | head -c 1``: the reader leaves early; no traceback, 141."""
+    proc = subprocess.Popen([sys.executable, "-m", "slungload.cli", "gains", "--json"],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    proc.stdout.close()  # before the child has printed anything (it is still importing)
+    err = proc.stderr.read().decode()
+    assert proc.wait(timeout=120) == 141, err
+    assert "Traceback" not in err and "BrokenPipeError" not in err

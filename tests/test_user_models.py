@@ -272,7 +272,7 @@ def test_check_names_the_user_models_it_did_not_check(tmp_path, monkeypatch, cap
 
     models = tmp_path / "models"
     regen.derive_targets([str(_file(tmp_path, "mine"))], echo=False, models=models)
-    monkeypatch.setattr(regen, "check_targets", lambda targets, root, models: [])
+    monkeypatch.setattr(regen, "check_targets", lambda targets, root, models, progress=None: [])
     args = command.argparse.Namespace(targets=[], all=False, check=True, out=None,
                                       models=models, force=False)
     assert command.run(args) == 0

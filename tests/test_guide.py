@@ -291,7 +291,7 @@ def test_step7_registered_controller_flies_compiled_and_matches_the_python_loop(
         import my_controller as mc
         from slungload.flight.simulate import simulate
         from slungload.scenarios.flight import load_scenario
-        mc.CONTROLLERS["cascade"] = mc.cascade_factory
+        mc.register_controller("cascade", mc.cascade_factory)
         s = dataclasses.replace(load_scenario(str(mc.FLIGHT)), controller="cascade")
         python, compiled = simulate(s, loop="python"), simulate(s, loop="compiled")
         print(np.abs(python.states - compiled.states).max())

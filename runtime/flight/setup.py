@@ -10,7 +10,6 @@ topology.
 from __future__ import annotations
 
 import importlib
-from collections.abc import Callable
 from dataclasses import dataclass, replace
 from typing import Any
 
@@ -29,6 +28,8 @@ from slungload.control.law import (
 from slungload.control.lqt import ChannelGains, design_channels
 from slungload.control.ops import FLOAT
 from slungload.control.quadrotor import QuadrotorParams
+from slungload.control.registry import CONTROLLERS as _REGISTRY
+from slungload.control.registry import register_controller
 from slungload.control.rotors import RotorLimits, mixer_matrix
 from slungload.derive.errors import UserError
 from slungload.flight.result import QuadSetup
@@ -119,13 +120,11 @@ def _lqr(setup: dict[str, Any]) -> Controller:
     return FormationLQRController(lqr, setup["slots"], [q.arm for q in setup["quads"]])
 
 
-CONTROLLERS: dict[str, Callable[[dict[str, Any]], Controller]] = {"lqt": _lqt, "lqr": _lqr}
-"""Controller name (a flight file's ``controller``) to a factory of it.
-
-A factory gets the setup so far (``scenario``, ``model``, ``params``, ``quads``, ``slots``) and
-returns a :class:`~slungload.control.law.Controller`; registering one here is all a new
-controller needs.
-"""
+register_controller("lqt", _lqt)
+register_controller("lqr", _lqr)
+CONTROLLERS = _REGISTRY
+"""The registry itself (:mod:`slungload.control.registry`); add to it with
+:func:`~slungload.control.registry.register_controller`."""
 
 
 def prepare(scenario: FlightScenario, backend: str = "c",
@@ -185,6 +184,9 @@ def prepare(scenario: FlightScenario, backend: str = "c",
         geometric = pos0[body[q.name]] - pos0[body[leader]]
         offsets[q.name] = np.array(given if given is not None else geometric, dtype=float)
     slots = [QuadSlots.of(L, q.name) for q in quads]
+    if s.controller not in CONTROLLERS:
+        raise UserError(f"unknown controller {s.controller!r}; registered: "
+                        f"{', '.join(CONTROLLERS)}", s.source, "controller")
     controller = CONTROLLERS[s.controller]({"scenario": s, "model": m, "params": p,
                                             "quads": quads, "slots": slots})
     rotors = [QuadRotors(q.arm, q.f_min, q.f_max, mixer_matrix(q.k_t), q.k_f) for q in quads]

@@ -77,11 +77,11 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from slungload.control.registry import controller_names
 from slungload.derive import validation as val
 from slungload.derive.errors import UserError
 from slungload.scenarios.environment import TABLES, parse_environment
 from slungload.scenarios.flight_tables import (
-    CONTROLLERS,
     MAX_POSITION,
     MAX_RPM,
     MAX_SPEED,
@@ -105,7 +105,7 @@ from slungload.scenarios.flight_types import (
     LQTWeights,
 )
 
-__all__ = ["CONTROLLERS", "MAX_CONTROL_STEPS", "MAX_PLANT_STEPS", "MAX_POSITION", "MAX_ROWS",
+__all__ = ["MAX_CONTROL_STEPS", "MAX_PLANT_STEPS", "MAX_POSITION", "MAX_ROWS",
            "MAX_RPM", "MAX_SPEED", "MAX_WEIGHT", "MIN_WEIGHT", "SCENARIO_DIR", "FlightScenario",
            "FollowerSpec", "LQTWeights", "LeaderProfile", "builtin_flight_scenarios",
            "is_flight_scenario", "load_scenario", "validate"]
@@ -230,9 +230,10 @@ def validate(raw: Mapping[str, Any], source: str, default_name: str = "scenario"
     description = val.string(raw.get("description", ""), source, "description")
     topology = _topology(raw.get("topology"), source)
     controller = val.string(raw.get("controller", "lqt"), source, "controller")
-    if controller not in CONTROLLERS:
+    if controller not in controller_names():
         raise UserError(f"unknown controller {controller!r}; choose one of "
-                        f"{', '.join(CONTROLLERS)}", source, "controller")
+                        f"{', '.join(controller_names())} (register your own with "
+                        "slungload.control.registry.register_controller)", source, "controller")
     paper = raw.get("paper")
     if paper is not None:
         paper = val.string(paper, source, "paper")

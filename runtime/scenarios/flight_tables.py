@@ -13,12 +13,12 @@ from typing import Any
 import numpy as np
 
 from slungload.control.guidance import GuidanceWeights
+from slungload.control.registry import controller_names
 from slungload.control.rotors import RotorLimits
 from slungload.derive import validation as val
 from slungload.derive.errors import UserError
 from slungload.scenarios.flight_types import FollowerSpec, LeaderProfile, LQTWeights
 
-CONTROLLERS = ("lqt", "lqr")
 _FOLLOWER = {"quadrotor", "offset", "offset_rate", "rate_start", "rate_stop"}
 MAX_RPM = 1e6  # far above any rotor; beyond it k_f * rpm^2 overflows the saturation check
 MIN_WEIGHT, MAX_WEIGHT = 1e-8, 1e8  # LQ weights: the Riccati solvers fail outside this range
@@ -167,9 +167,9 @@ def _compare(value: Any, controller: str, source: str) -> tuple[str, ...]:
     for i, item in enumerate(value):
         entry = f"compare[{i}]"
         name = val.string(item, source, entry)
-        if name not in CONTROLLERS:
+        if name not in controller_names():
             raise UserError(f"unknown controller {name!r}; choose from "
-                            f"{', '.join(c for c in CONTROLLERS if c != controller)}",
+                            f"{', '.join(c for c in controller_names() if c != controller)}",
                             source, entry)
         if name == controller:
             raise UserError(f"{name!r} is this scenario's own controller (always in the "

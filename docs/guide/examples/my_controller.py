@@ -5,21 +5,21 @@ Usage: SLUNGLOAD_MODELS=DIR python docs/guide/examples/my_controller.py [OUT_DIR
 ``CascadeController`` is a textbook cascade per quadrotor: velocity errors (in the heading
 frame) ask for a tilt and a thrust change, and a PD loop on the Euler angles and body rates
 gives the torques. It implements the ``Controller`` protocol of slungload.control.law using
-only ``ops`` arithmetic, so the compiled C loop runs it, and it is registered in
-slungload.flight.setup.CONTROLLERS without editing the package. It flies the same flight file
-as step 3 (the file still says ``controller = "lqt"``: flight files only accept the built-in
-names, so the scenario's controller is replaced after loading). Writes OUT_DIR (default
-out/guide/controller) with trajectory.csv and summary.json.
+only ``ops`` arithmetic, so the compiled C loop runs it. ``register_controller`` makes its
+name known without editing the package: from then on a flight file may say
+``controller = "cascade"`` (or list it in ``compare``). The script flies step 3's flight with
+that one line changed. Writes OUT_DIR (default out/guide/controller) with the flight file,
+trajectory.csv and summary.json.
 """
 
-import dataclasses
 import sys
 from pathlib import Path
 from typing import Any
 
 from slungload.control.heading import to_heading_frame
+from slungload.control.registry import register_controller
 from slungload.flight.outputs import write_outputs
-from slungload.flight.setup import CONTROLLERS, quad_params
+from slungload.flight.setup import quad_params
 from slungload.flight.simulate import simulate
 from slungload.rotation import wrap_angle
 from slungload.scenarios.flight import load_scenario
@@ -95,9 +95,12 @@ def cascade_factory(setup: dict[str, Any]) -> CascadeController:
 
 def main(out: Path) -> dict:
     """Register the cascade, fly it and write its outputs; return the summary."""
-    CONTROLLERS["cascade"] = cascade_factory          # register, from user code
-    scenario = dataclasses.replace(load_scenario(str(FLIGHT)), controller="cascade",
-                                   name="short-pair-cascade")
+    register_controller("cascade", cascade_factory)    # from user code
+    out.mkdir(parents=True, exist_ok=True)
+    flight = out / "short-pair-cascade.toml"
+    flight.write_text(FLIGHT.read_text().replace('controller = "lqt"', 'controller = "cascade"')
+                      .replace('name = "short-pair"', 'name = "short-pair-cascade"'))
+    scenario = load_scenario(str(flight))
     result = simulate(scenario, backend="c")
     write_outputs(result, out, figures=False, animation=False)
     s = result.summary

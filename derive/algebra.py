@@ -139,10 +139,42 @@ def identifier(name: str) -> str:
     return "__".join(name.split("."))
 
 
+def _sympy_ops() -> tuple[Any, Any]:
+    """SymPy functions ``Ramp(x) = max(x, 0)`` and ``Step(x) = 1 if x > 0 else 0``.
+
+    Kept as opaque functions (not ``Max``/``Piecewise``) so the generated Python prints them
+    as vectorised NumPy calls and the forward-mode derivative has one rule each
+    (:mod:`derive.sympy_model`).
+    """
+    import sympy
+
+    class Ramp(sympy.Function):
+        nargs = 1
+
+        @classmethod
+        def eval(cls, x: Any) -> Any:
+            if x.is_Number:
+                return x if x > 0 else sympy.S.Zero
+            return None
+
+    class Step(sympy.Function):
+        nargs = 1
+
+        @classmethod
+        def eval(cls, x: Any) -> Any:
+            if x.is_Number:
+                return sympy.S.One if x > 0 else sympy.S.Zero
+            return None
+
+    return Ramp, Step
+
+
 class SympyBackend:
     """SymPy scalars; ``let`` names each intermediate and records it as an assignment."""
 
     name = "sympy"
+    Ramp: Any = None
+    Step: Any = None
 
     def __init__(self) -> None:
         import sympy
@@ -150,6 +182,16 @@ class SympyBackend:
         self.sp = sympy
         self.assignments: list[tuple[Any, Any]] = []
         self._used: set[str] = set()
+        if SympyBackend.Ramp is None:
+            SympyBackend.Ramp, SympyBackend.Step = _sympy_ops()
+
+    def ramp(self, x: Any) -> Any:
+        """max(x, 0)."""
+        return self.Ramp(self.sp.sympify(x))
+
+    def step(self, x: Any) -> Any:
+        """1 if x > 0 else 0."""
+        return self.Step(self.sp.sympify(x))
 
     def symbols(self, names: Sequence[str]) -> list[Any]:
         """One real symbol per slot name."""
@@ -219,6 +261,14 @@ class CasadiBackend:
         res = f(ca.vertcat(*[a for a, m in zip(args, mask, strict=True) if m]))
         return [res[i] for i in range(res.shape[0])]
 
+    def ramp(self, x: Any) -> Any:
+        """max(x, 0)."""
+        return self.ca.fmax(x, 0)
+
+    def step(self, x: Any) -> Any:
+        """1 if x > 0 else 0 (its derivative is zero)."""
+        return self.ca.if_else(x > 0, 1, 0)
+
     def symbols(self, names: Sequence[str]) -> list[Any]:
         """One SX symbol per slot name."""
         return [self.ca.SX.sym(identifier(n)) for n in names]
@@ -243,6 +293,14 @@ class FloatBackend(CasadiBackend):
 
     def __init__(self) -> None:
         self.inline = True
+
+    def ramp(self, x: Any) -> Any:
+        """max(x, 0)."""
+        return max(float(x), 0.0)
+
+    def step(self, x: Any) -> Any:
+        """1 if x > 0 else 0."""
+        return 1.0 if float(x) > 0 else 0.0
 
     def symbols(self, names: Sequence[str]) -> list[Any]:
         """Floats have no symbols."""

@@ -21,7 +21,7 @@ force f of an edge acts on the child (+f) and on the parent (-f), world frame.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 from slungload.derive import algebra as al
@@ -60,6 +60,26 @@ class System:
     bodies: dict[str, BodyTerms]
     root_position: list[Any]
     root_velocity: list[Any]
+    sliders: dict[int, SliderTerms] = field(default_factory=dict)
+
+
+@dataclass
+class SliderTerms:
+    """An elastic joint (:class:`derive.topology.Slider`): stretch, rate, spring and axis.
+
+    ``u`` is the outward axis in the cable's frame; ``E`` (world) and ``cvec`` (the Coriolis
+    part of the joint acceleration, 2 C (w x u) s_dot) are filled in by the kinematics.
+    """
+
+    cable: str
+    on_child: bool
+    s: Any
+    sdot: Any
+    stiffness: Any
+    damping: Any
+    u: list[Any]
+    E: list[Any] | None = None
+    cvec: list[Any] | None = None
 
 
 def build_system(be: Any, layout: Layout, x: list[Any] | None = None, u: list[Any] | None = None,
@@ -98,9 +118,19 @@ def build_system(be: Any, layout: Layout, x: list[Any] | None = None, u: list[An
         bodies[name] = BodyTerms(
             name, kind, [xs[f"{name}.q{c}"] for c in "wxyz"], [xs[f"{name}.w{c}"] for c in "xyz"],
             ps[f"{name}.mass"], inertia, points, drag)
+    sliders = {}
+    for sl in layout.sliders:
+        stretch = xs[f"{sl.name}.s"]
+        sliders[sl.joint] = SliderTerms(
+            sl.cable, sl.on_child, stretch, xs[f"{sl.name}.sdot"],
+            sl.factor * ps[f"{sl.cable}.stiffness"], sl.factor * ps[f"{sl.cable}.damping"],
+            list(sl.axis))
+        # The attach point slides outward along the axis: rho(s) = rho0 + u s.
+        points = bodies[sl.cable].points
+        points[sl.point] = al.add(points[sl.point], al.scale(stretch, list(sl.axis)))
     system = System(layout, be, x, u, p, ps["g"], bodies,
                     [xs[f"{layout.root}.{c}"] for c in "xyz"],
-                    [xs[f"{layout.root}.v{c}"] for c in "xyz"])
+                    [xs[f"{layout.root}.v{c}"] for c in "xyz"], sliders)
     _kinematics(system)
     _applied_loads(system, us)
     return system
@@ -122,9 +152,19 @@ def _kinematics(s: System) -> None:
         # The joint point, reached from the parent and from the child, is the same point.
         b.position = be.let_vec(f"p.{name}.", al.sub(
             al.add(parent.position, al.matvec(parent.C, rp)), al.matvec(b.C, rc)))
-        b.velocity = be.let_vec(f"v.{name}.", al.sub(
+        velocity = al.sub(
             al.add(parent.velocity, al.matvec(parent.C, al.cross(parent.w, rp))),
-            al.matvec(b.C, al.cross(b.w, rc))))
+            al.matvec(b.C, al.cross(b.w, rc)))
+        sl = s.sliders.get(edge.joint)
+        if sl is not None:
+            # The sliding point adds C u s_dot: the child moves away from the joint when the
+            # slider is on it (-E s_dot), with the joint when it is on the parent (+E s_dot).
+            cable = b if sl.on_child else parent
+            sl.E = be.let_vec(f"E.{name}.", al.matvec(cable.C, sl.u))
+            sl.cvec = be.let_vec(f"cv.{name}.", al.scale(
+                2 * sl.sdot, al.matvec(cable.C, al.cross(cable.w, sl.u))))
+            velocity = al.add(velocity, al.scale(-sl.sdot if sl.on_child else sl.sdot, sl.E))
+        b.velocity = be.let_vec(f"v.{name}.", velocity)
 
 
 def _applied_loads(s: System, us: dict[str, Any]) -> None:
@@ -180,6 +220,9 @@ def tree_dynamics(s: System) -> tuple[list[Any], dict[int, list[Any]]]:
     """
     be, layout = s.be, s.layout
     branches: dict[str, _Branch] = {}
+    # Branches behind an elastic joint, condensed through the slider onto the parent's side.
+    condensed: dict[str, _Branch] = {}
+    tension = {j: _tension(be, sl) for j, sl in s.sliders.items()}
     # Leaves first: each body's children are condensed before the body itself.
     for name in reversed(layout.tree_order()):
         b = s.bodies[name]
@@ -188,7 +231,7 @@ def tree_dynamics(s: System) -> tuple[list[Any], dict[int, list[Any]]]:
         children = layout.child_edges(name)
         args = [*_flat(b.C), *b.w, b.mass, *_flat(b.inertia), *rho, *b.force, *b.torque]
         for child in children:
-            c = branches[child.child]
+            c = condensed.get(child.child, branches[child.child])
             args += [*b.points[child.parent_point], *_flat(c.K), *c.k]
         n = len(children)
         if edge is None:
@@ -199,20 +242,37 @@ def tree_dynamics(s: System) -> tuple[list[Any], dict[int, list[Any]]]:
         out = be.subroutine(f"condense{n}", lambda a, n=n, name=name: _condense(
             be, name, a, n, root=False), args)
         branches[name] = _Branch(_mat(out[:9]), out[9:12], _mat(out[12:21]), out[21:24])
+        sl = s.sliders.get(edge.joint)
+        if sl is not None:
+            br = branches[name]
+            key = "slide_child" if sl.on_child else "slide_parent"
+            out = be.subroutine(key, lambda a, name=name, sign=1 if sl.on_child else -1:
+                                _slide(be, name, a, sign),
+                                [*_flat(br.K), *br.k, *sl.E, *sl.cvec, tension[edge.joint]])
+            condensed[name] = _Branch(_mat(out[:9]), out[9:12], br.P, br.p_vec)
 
     # Root outwards: accelerations of every body, and the joint forces.
     s_root, wdot_root = root
     acc = {layout.root: be.let_vec("a_root.", al.matvec(s.bodies[layout.root].C, s_root))}
     wdot = {layout.root: wdot_root}
     forces: dict[int, list[Any]] = {}
+    stretch_acc: dict[int, Any] = {}
     for edge in layout.edges:
         parent, child = s.bodies[edge.parent], s.bodies[edge.child]
         br = branches[edge.child]
         args = [*acc[edge.parent], *_flat(parent.C), *wdot[edge.parent], *parent.w,
                 *parent.points[edge.parent_point], *_flat(child.C), *child.w,
                 *child.points[edge.child_point], *_flat(br.P), *br.p_vec, *_flat(br.K), *br.k]
-        out = be.subroutine("propagate", lambda a, name=edge.child: _propagate(be, name, a),
-                            args)
+        sl = s.sliders.get(edge.joint)
+        if sl is None:
+            out = be.subroutine("propagate", lambda a, name=edge.child: _propagate(be, name, a),
+                                args)
+        else:
+            key = "propagate_child" if sl.on_child else "propagate_parent"
+            out = be.subroutine(key, lambda a, name=edge.child, on=sl.on_child:
+                                _propagate_slider(be, name, a, on),
+                                [*args, *sl.E, *sl.cvec, tension[edge.joint]])
+            stretch_acc[edge.joint] = out[9]
         wdot[edge.child], acc[edge.child], forces[edge.joint] = out[:3], out[3:6], out[6:9]
 
     xdot = list(s.root_velocity)
@@ -222,7 +282,67 @@ def tree_dynamics(s: System) -> tuple[list[Any], dict[int, list[Any]]]:
     xdot += acc[layout.root]
     for name in layout.bodies:
         xdot += wdot[name]
+    xdot += [s.sliders[sl.joint].sdot for sl in layout.sliders]
+    xdot += [stretch_acc[sl.joint] for sl in layout.sliders]
     return xdot, forces
+
+
+def _tension(be: Any, sl: SliderTerms) -> Any:
+    """Tension-only spring-damper: T = max(0, k s + c s_dot) while stretched (s > 0), else 0."""
+    return be.let(f"T.{sl.cable}.{'c' if sl.on_child else 'p'}", be.step(sl.s) * be.ramp(
+        sl.stiffness * sl.s + sl.damping * sl.sdot))
+
+
+def _slide(be: Any, name: str, a: list[Any], sign: int) -> list[Any]:
+    """Condense a branch through an elastic joint: eliminate the stretch acceleration.
+
+    ``a`` packs the branch K (9), k, the slider axis E (world), cvec and the tension T.  With
+    the joint acceleration a_j = a_m + E s_ddot + cvec and the branch on the child's side,
+    ``sign`` = +1 (slider on the child: f = K a_m + k, E^T f = T, result in a_j) or -1
+    (slider on the parent: f = K a_j + k, E^T f = -T, result in the parent's material a_m).
+    Either way f = Kt a + kt with Kt = K - K E E^T K / D, D = E^T K E, and
+    kt = (1 - K E E^T / D)(k - sign K cvec) + sign K E T / D.
+    """
+    K, k, E, cvec, T = _mat(a[0:9]), a[9:12], a[12:15], a[15:18], a[18]
+    KE = be.let_vec(f"KE.{name}.", al.matvec(K, E))
+    dinv = be.let(f"Dinv.{name}", 1 / al.dot(E, KE))
+    Kt = [[K[i][j] - KE[i] * KE[j] * dinv for j in range(3)] for i in range(3)]
+    kk = al.sub(k, al.scale(sign, al.matvec(K, cvec)))
+    along = be.let(f"kE.{name}", (al.dot(E, kk) - sign * T) * dinv)
+    kt = al.sub(kk, al.scale(along, KE))
+    return [*_flat(be.let_mat(f"Kt.{name}.", Kt)), *be.let_vec(f"kt.{name}.", kt)]
+
+
+def _propagate_slider(be: Any, name: str, a: list[Any], on_child: bool) -> list[Any]:
+    """:func:`_propagate` through an elastic joint; also returns the stretch acceleration.
+
+    ``a`` is :func:`_propagate`'s arguments, then E (world), cvec and the tension T.  The
+    parent's material attach point moves with a_p; the child's with a_c.  Slider on the child:
+    a_j = a_p, s_ddot = (E^T (K (a_j - cvec) + k) - T) / D, a_c = a_j - E s_ddot - cvec.  On the
+    parent: s_ddot = (-T - E^T (K (a_p + cvec) + k)) / D, a_c = a_j = a_p + E s_ddot + cvec.
+    """
+    acc_p, C_p, wdot_p, w_p, rp = a[0:3], _mat(a[3:12]), a[12:15], a[15:18], a[18:21]
+    C_c, w_c, rc = _mat(a[21:30]), a[30:33], a[33:36]
+    P, p_vec, K, k = _mat(a[36:45]), a[45:48], _mat(a[48:57]), a[57:60]
+    E, cvec, T = a[60:63], a[63:66], a[66]
+    a_p = be.let_vec(f"aj.{name}.", al.add(acc_p, al.matvec(C_p, al.add(
+        al.cross(wdot_p, rp), _wxw(w_p, rp)))))
+    KE = be.let_vec(f"KE.{name}.", al.matvec(K, E))
+    dinv = be.let(f"Dinv.{name}", 1 / al.dot(E, KE))
+    if on_child:
+        sdd = be.let(f"sdd.{name}", (al.dot(E, al.add(al.matvec(K, al.sub(a_p, cvec)), k))
+                                     - T) * dinv)
+        a_c = be.let_vec(f"am.{name}.", al.sub(al.sub(a_p, al.scale(sdd, E)), cvec))
+    else:
+        sdd = be.let(f"sdd.{name}", -(T + al.dot(E, al.add(al.matvec(K, al.add(a_p, cvec)),
+                                                             k))) * dinv)
+        a_c = be.let_vec(f"am.{name}.", al.add(al.add(a_p, al.scale(sdd, E)), cvec))
+    sc = al.matvec(al.transpose(C_c), a_c)
+    wdot = be.let_vec(f"wdot.{name}.", al.add(al.matvec(P, sc), p_vec))
+    acc = be.let_vec(f"a.{name}.", al.sub(a_c, al.matvec(C_c, al.add(
+        al.cross(wdot, rc), _wxw(w_c, rc)))))
+    force = al.add(al.matvec(K, a_c), k)
+    return [*wdot, *acc, *force, sdd]
 
 
 def _flat(m: list[list[Any]]) -> list[Any]:
@@ -314,10 +434,15 @@ def _solve_root(be: Any, name: str, Ks: Any, Kw: Any, f0: Any, H: Any, h: Any):
 # --- quantities for checks and outputs ------------------------------------------------------
 
 def velocity_jacobians(s: System) -> dict[str, list[list[Any]]]:
-    """D v_b / d nu for every body, nu = (root velocity, all body rates in file order)."""
+    """D v_b / d nu for every body.
+
+    nu = (root velocity, all body rates in file order, then every slider's stretch rate).
+    """
     layout = s.layout
     nv = layout.nv
     col = {name: 3 + 3 * i for i, name in enumerate(layout.bodies)}
+    stretch_col = {sl.joint: 3 + 3 * len(layout.bodies) + i
+                   for i, sl in enumerate(layout.sliders)}
     jac: dict[str, list[list[Any]]] = {}
     root = [[0] * nv for _ in range(3)]
     for i in range(3):
@@ -334,6 +459,11 @@ def velocity_jacobians(s: System) -> dict[str, list[list[Any]]]:
             for j in range(3):
                 rows[i][col[edge.parent] + j] = rows[i][col[edge.parent] + j] - a[i][j]
                 rows[i][col[edge.child] + j] = rows[i][col[edge.child] + j] + b[i][j]
+        sl = s.sliders.get(edge.joint)
+        if sl is not None:  # v_c gains -E s_dot (slider on the child) or +E s_dot
+            c = stretch_col[edge.joint]
+            for i in range(3):
+                rows[i][c] = rows[i][c] + (-sl.E[i] if sl.on_child else sl.E[i])
         jac[edge.child] = rows
     return jac
 
@@ -380,6 +510,9 @@ def energy(s: System) -> tuple[Any, Any]:
         kinetic = kinetic + b.mass * al.dot(b.velocity, b.velocity) / 2
         kinetic = kinetic + al.dot(b.w, al.matvec(b.inertia, b.w)) / 2
         potential = potential - b.mass * s.g * b.position[2]
+    for sl in s.sliders.values():  # the springs store energy only while stretched
+        stretched = s.be.ramp(sl.s)
+        potential = potential + sl.stiffness * stretched * stretched / 2
     return kinetic, potential
 
 
@@ -393,6 +526,9 @@ def kkt_blocks(s: System) -> dict[str, list[list[Any]]]:
     R^T x + U^T y = G the joint acceleration constraints.
     """
     layout = s.layout
+    if layout.sliders:
+        raise NotImplementedError("the eq. 5 blocks are for spherical joints; elastic "
+                                  "(sliding) joints are not in them")
     nb, ne = len(layout.bodies), len(layout.edges)
     others = [b for b in layout.bodies if b != layout.root]
     nx, ny, nf = 3 * nb + 3, 3 * len(others), 3 * ne

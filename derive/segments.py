@@ -72,7 +72,12 @@ def _links(body: Body, count: int) -> list[Body]:
     # 2.500000000001416e-08) that would only make the spec harder to read.
     rows = tuple(tuple(float(f"{v:.12g}") for v in r) for r in inertia)
     attach = (("bottom", (0.0, 0.0, length / 2)), ("top", (0.0, 0.0, -length / 2)))
-    extra = tuple(sorted({**dict(body.extra), "length": length}.items()))
+    values = {**dict(body.extra), "length": length}
+    if body.elastic:
+        # Springs in series: each of K links is K times as stiff (and as damped) as the cable.
+        values["stiffness"] = body.get("stiffness") * count
+        values["damping"] = body.get("damping") * count
+    extra = tuple(sorted(values.items()))
     return [Body(name, "cable", body.mass / count, rows, attach, extra)
             for name in link_names(body.name, count)]
 

@@ -162,6 +162,11 @@ def _forward(expr: Any, tangent: dict[Any, Any], memo: dict[Any, Any]) -> Any:
             if da != 0:
                 terms.append(sp.Mul(*args[:i], *args[i + 1:], da))
         out = sp.Add(*terms)
+    elif type(expr) is al.SympyBackend.Ramp:
+        d = _forward(expr.args[0], tangent, memo)
+        out = sp.S.Zero if d == 0 else al.SympyBackend.Step(expr.args[0]) * d
+    elif type(expr) is al.SympyBackend.Step:
+        out = sp.S.Zero
     elif expr.is_Pow and expr.exp.is_Number:
         db = _forward(expr.base, tangent, memo)
         out = sp.S.Zero if db == 0 else expr.exp * expr.base ** (expr.exp - 1) * db
@@ -211,6 +216,10 @@ def pycode(expr: Any) -> str:
         if den:
             text += "/" + (den[0] if len(den) == 1 else "(" + "*".join(den) + ")")
         return sign + text
+    if type(expr) is al.SympyBackend.Ramp:
+        return f"np.maximum({pycode(expr.args[0])}, 0.0)"
+    if type(expr) is al.SympyBackend.Step:
+        return f"np.heaviside({pycode(expr.args[0])}, 0.0)"
     if expr.is_Pow and expr.exp.is_Integer:
         base = _factor(expr.base)
         n = int(expr.exp)
@@ -233,6 +242,8 @@ def count_ops(expr: Any) -> int:
     if expr.is_Atom:
         return 0
     inner = sum(count_ops(a) for a in expr.args)
+    if type(expr) in (al.SympyBackend.Ramp, al.SympyBackend.Step):
+        return inner + 1
     if expr.is_Pow:
         return inner + (1 if expr.exp in (2, -1) else 2)
     return inner + len(expr.args) - 1

@@ -35,6 +35,34 @@ class Edge:
 
 
 @dataclass(frozen=True)
+class Slider:
+    """A joint's attach point that slides along an elastic cable's axis (a stretch coordinate).
+
+    ``cable.point`` is the attach point that slides, outward along the cable's own axis, against
+    a tension-only spring-damper; ``on_child`` says whether the cable is the edge's child (else
+    its parent).  The spring's stiffness and damping are ``factor`` times the cable body's
+    ``stiffness`` and ``damping`` parameters: a chain of n links has n + 1 springs in series,
+    each (n + 1) k for a cable of stiffness k, while each link's parameter is n k.
+    """
+
+    joint: int
+    cable: str
+    point: str
+    on_child: bool
+    factor: float
+
+    @property
+    def name(self) -> str:
+        """Slot prefix, ``<cable>.<point>``."""
+        return f"{self.cable}.{self.point}"
+
+    @property
+    def axis(self) -> tuple[int, int, int]:
+        """Outward unit axis toward the joint in the cable's frame (top is -z, bottom +z)."""
+        return (0, 0, -1) if self.point == "top" else (0, 0, 1)
+
+
+@dataclass(frozen=True)
 class Layout:
     """Names and order of everything a generated model takes and returns.
 
@@ -56,6 +84,8 @@ class Layout:
         Joints in file order as ``("body.point", "body.point")`` pairs, as written in the file.
     state_names, input_names, param_names : tuple of str
         Slot names; see :func:`make_layout`.
+    sliders : tuple of Slider
+        Elastic joints in tree edge order; empty for a formation of rigid cables.
     """
 
     name: str
@@ -68,6 +98,11 @@ class Layout:
     state_names: tuple[str, ...]
     input_names: tuple[str, ...]
     param_names: tuple[str, ...]
+    sliders: tuple[Slider, ...] = ()
+
+    def slider(self, joint: int) -> Slider | None:
+        """The slider of joint ``joint`` (file order), or None for a rigid joint."""
+        return next((s for s in self.sliders if s.joint == joint), None)
 
     @property
     def quadrotors(self) -> tuple[str, ...]:
@@ -91,8 +126,8 @@ class Layout:
 
     @property
     def nv(self) -> int:
-        """Number of velocity coordinates (degrees of freedom): 3 + 3 nb."""
-        return 3 + 3 * len(self.bodies)
+        """Number of velocity coordinates (degrees of freedom): 3 + 3 nb + one per slider."""
+        return 3 + 3 * len(self.bodies) + len(self.sliders)
 
     def tree_order(self) -> tuple[str, ...]:
         """Bodies with every parent before its children, root first."""
@@ -127,8 +162,11 @@ def make_layout(formation: Formation) -> Layout:
     velocity (3, world), every body's angular velocity ``wx, wy, wz`` (its own frame).
     Input: per quadrotor ``thrust`` (N, along body -z) and body torques ``tx, ty, tz`` (N m),
     then per body an external world-frame force ``fx, fy, fz`` at its centre of mass.
-    Parameters: ``g``, then per body its mass and inertia, its attach points (cables: length)
-    and, for quadrotors, the drag coefficients ``kx, ky, kz``.
+    Parameters: ``g``, then per body its mass and inertia, its attach points (cables: length,
+    elastic cables then ``stiffness`` and ``damping``) and, for quadrotors, the drag
+    coefficients ``kx, ky, kz``.
+    Elastic joints (:class:`Slider`) append to the state every stretch ``<cable>.<point>.s``
+    [m], then every stretch rate ``<cable>.<point>.sdot`` [m/s], so rigid offsets stay valid.
     """
     bodies = tuple(b.name for b in formation.bodies)
     kinds = {b.name: b.kind for b in formation.bodies}
@@ -161,14 +199,39 @@ def make_layout(formation: Formation) -> Layout:
         params += [f"{b.name}.mass"] + [f"{b.name}.{n}" for n in INERTIA_NAMES]
         if b.kind == "cable":
             params.append(f"{b.name}.length")
+            if b.elastic:
+                params += [f"{b.name}.stiffness", f"{b.name}.damping"]
         else:
             params += [f"{b.name}.{p}.{c}" for p in attach[b.name] for c in "xyz"]
         if b.kind == "quadrotor":
             params += [f"{b.name}.k{c}" for c in "xyz"]
+    sliders = _sliders(formation, edges)
+    state += [f"{s.name}.s" for s in sliders] + [f"{s.name}.sdot" for s in sliders]
     joints = tuple((f"{j.a_body}.{j.a_point}", f"{j.b_body}.{j.b_point}")
                    for j in formation.joints)
     return Layout(formation.name, bodies, kinds, root, tuple(edges), attach, joints,
-                  tuple(state), tuple(inputs), tuple(params))
+                  tuple(state), tuple(inputs), tuple(params), sliders)
+
+
+def _sliders(formation: Formation, edges: list[Edge]) -> tuple[Slider, ...]:
+    """One slider per joint that touches an elastic cable.
+
+    It sits on the child if that is an elastic cable, else on the parent: two sliders at one
+    joint would have no mass between them.
+    """
+    elastic = {b.name for b in formation.bodies if b.elastic}
+    links = {b: len(chain) for _, chain in formation.segments for b in chain}
+    out = []
+    for e in edges:
+        if e.child in elastic:
+            cable, point, on_child = e.child, e.child_point, True
+        elif e.parent in elastic:
+            cable, point, on_child = e.parent, e.parent_point, False
+        else:
+            continue
+        n = links.get(cable, 1)
+        out.append(Slider(e.joint, cable, point, on_child, (n + 1) / n))
+    return tuple(out)
 
 
 def default_params(formation: Formation) -> list[float]:
@@ -179,6 +242,8 @@ def default_params(formation: Formation) -> list[float]:
         values += [b.inertia[i][j] for i, j in INERTIA_SLOTS]
         if b.kind == "cable":
             values.append(b.get("length"))
+            if b.elastic:
+                values += [b.get("stiffness"), b.get("damping")]
         else:
             values += [c for _, point in b.attach for c in point]
         if b.kind == "quadrotor":

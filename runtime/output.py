@@ -37,6 +37,9 @@ def body_columns(model: Model, times: np.ndarray, states: np.ndarray,
                  params: np.ndarray) -> dict[str, np.ndarray]:
     """The standard columns: ``t``, then per body position, quaternion, world velocity, rate.
 
+    An elastic formation adds every joint's stretch ``<cable>.<point>.s`` [m] and stretch rate
+    ``<cable>.<point>.sdot`` [m/s].
+
     Quaternions are body to world with ``qw >= 0``.
     """
     cols: dict[str, np.ndarray] = {"t": np.asarray(times, dtype=float)}
@@ -45,7 +48,8 @@ def body_columns(model: Model, times: np.ndarray, states: np.ndarray,
     pos, vel = batch_kinematics(model, states, params)
     signed = with_positive_qw(model, states)
     quat = np.stack([signed[:, i:i + 4] for i in L.quaternion_slots], axis=1)
-    omega = states[:, L.nx - 3 * len(L.bodies):].reshape(len(states), -1, 3)
+    start = 3 + 4 * len(L.bodies) + 3  # the rates; elastic stretches follow them
+    omega = states[:, start:start + 3 * len(L.bodies)].reshape(len(states), -1, 3)
     for i, b in enumerate(L.bodies):
         for j, c in enumerate("xyz"):
             cols[f"{b}.{c}"] = pos[:, i, j]
@@ -55,6 +59,8 @@ def body_columns(model: Model, times: np.ndarray, states: np.ndarray,
             cols[f"{b}.v{c}"] = vel[:, i, j]
         for j, c in enumerate("xyz"):
             cols[f"{b}.w{c}"] = omega[:, i, j]
+    for name in L.state_names[L.nx - 2 * len(L.sliders):]:  # elastic joints: s, then sdot
+        cols[name] = states[:, L.state_index(name)]
     return cols
 
 

@@ -7,6 +7,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 
 from slungload.derive.errors import UserError
+from slungload.elastic import stretch_offset
 from slungload.model.core import Model
 from slungload.rotation import euler_to_quat
 
@@ -67,8 +68,9 @@ def quaternions(model: Model, x: np.ndarray) -> np.ndarray:
 
 def rates(model: Model, x: np.ndarray) -> np.ndarray:
     """Every body's body-frame angular velocity (nb, 3), file order."""
-    start = 3 + 4 * len(model.layout.bodies) + 3
-    return np.asarray(x[start:]).reshape(-1, 3)
+    nb = len(model.layout.bodies)
+    start = 3 + 4 * nb + 3
+    return np.asarray(x[start:start + 3 * nb]).reshape(-1, 3)
 
 
 def batch_kinematics(model: Model, states: np.ndarray,
@@ -101,16 +103,30 @@ def joint_residuals(model: Model, x: np.ndarray, params: np.ndarray) -> np.ndarr
             body, point = end.split(".")
             k = L.bodies.index(body)
             C = quat_to_dcm(states[:, L.quaternion_slots[k]:L.quaternion_slots[k] + 4])
-            ends.append(pos[:, k] + C @ attach_vector(model, params, body, point))
+            r = attach_vector(model, params, body, point) + stretch_offset(L, states, body,
+                                                                          point)
+            ends.append(pos[:, k] + np.einsum("tij,tj->ti", C, r))
         out.append(np.linalg.norm(ends[0] - ends[1], axis=-1))
     res = np.stack(out, axis=-1)
     return res[0] if np.ndim(x) == 1 else res
 
 
 def attach_vector(model: Model, params: np.ndarray, body: str, point: str) -> np.ndarray:
-    """Body-frame position of an attach point from the parameter vector."""
+    """Body-frame position of an attach point from the parameter vector.
+
+    An elastic cable's attach point also slides by its stretch: add
+    :func:`slungload.elastic.stretch_offset` (or use :func:`attach_vectors`).
+    """
     names = model.layout.param_names
     if model.layout.kinds[body] == "cable":
         half = params[names.index(f"{body}.length")] / 2
         return np.array([0.0, 0.0, -half if point == "top" else half])
     return np.array([params[names.index(f"{body}.{point}.{c}")] for c in "xyz"])
+
+
+def attach_vectors(model: Model, params: np.ndarray, states: np.ndarray, body: str,
+                   point: str) -> np.ndarray:
+    """Body-frame attach point along a trajectory (T, 3), stretch of elastic joints included."""
+    states = np.atleast_2d(np.asarray(states, dtype=float))
+    return attach_vector(model, params, body, point) + stretch_offset(model.layout, states,
+                                                                      body, point)

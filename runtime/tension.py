@@ -27,9 +27,10 @@ from typing import Any
 
 import numpy as np
 
+from slungload.elastic import axial_forces
 from slungload.model import Model
 from slungload.rotation import quat_to_dcm
-from slungload.state import attach_vector, batch_kinematics
+from slungload.state import attach_vectors, batch_kinematics
 
 COMPRESSION_N = 1e-3
 """Tension below ``-COMPRESSION_N`` [N] counts as compression (module docstring)."""
@@ -116,7 +117,8 @@ def tensions(model: Model, states: np.ndarray, inputs: np.ndarray,
     -------
     dict
         ``"<body>.tension_top"`` and ``"<body>.tension_bottom"`` to ``(n,)`` arrays [N],
-        positive when the cable pulls.
+        positive when the cable pulls; at an elastic joint, the spring's pull along its
+        slider axis.
     """
     L = model.layout
     states = np.atleast_2d(np.asarray(states, dtype=float))
@@ -124,7 +126,15 @@ def tensions(model: Model, states: np.ndarray, inputs: np.ndarray,
     forces = np.array([model.joint_forces(x, u, params) for x, u in zip(states, inputs,
                                                                          strict=True)])
     out = {}
+    # An elastic joint carries the rope's tension in its spring, along the slider's axis: that
+    # pull (the spring tension, >= 0) is the tension at both cable ends that meet there.  The
+    # rest of its force is the lateral constraint between links, not tension.
+    pulls = axial_forces(model, states, forces) if L.sliders else None
+    sliders = {s.joint: i for i, s in enumerate(L.sliders)}
     for e in cable_ends(model):
+        if e.joint in sliders:
+            out[f"{e.body}.tension_{e.end}"] = pulls[:, sliders[e.joint]]
+            continue
         q = L.quaternion_slots[L.bodies.index(e.body)]
         axis = quat_to_dcm(states[:, q:q + 4])[:, :, 2]  # body z (down the cable) in world
         out[f"{e.body}.tension_{e.end}"] = e.sign * np.einsum("ni,ni->n", forces[:, e.joint],
@@ -157,7 +167,8 @@ def chain_geometry(model: Model, states: np.ndarray,
     -------
     dict
         Cable name to ``tilt`` (angle of that line from the world's down axis, rad) and
-        ``span`` (its length over the cable's length: 1 when straight, less when folded).
+        ``span`` (its length over the cable's length: 1 when straight, less when folded;
+        an elastic cable's stretch makes it more than 1).
     """
     L = model.layout
     states = np.atleast_2d(np.asarray(states, dtype=float))
@@ -167,8 +178,8 @@ def chain_geometry(model: Model, states: np.ndarray,
     def point(body: str, end: str) -> np.ndarray:
         k = L.bodies.index(body)
         q = L.quaternion_slots[k]
-        return pos[:, k] + quat_to_dcm(states[:, q:q + 4]) @ attach_vector(model, params,
-                                                                            body, end)
+        r = attach_vectors(model, params, states, body, end)  # elastic: stretch included
+        return pos[:, k] + np.einsum("tij,tj->ti", quat_to_dcm(states[:, q:q + 4]), r)
 
     out = {}
     for cable, links in cable_chains(model).items():

@@ -40,6 +40,7 @@ import numpy as np
 
 from slungload.control.ops import NUMPY
 from slungload.derive.errors import UserError
+from slungload.elastic import spring_constants, stretch_slots, velocity_slots
 from slungload.model.core import Model
 from slungload.rotation import (
     quat_exp,
@@ -64,6 +65,59 @@ def level_state(model: Model, root_position: tuple[float, float, float] = (0.0, 
     return make_state(model, root_position)
 
 
+def hover_state(model: Model, params: np.ndarray,
+                root_position: tuple[float, float, float] = (0.0, 0.0, -10.0),
+                tol: float = 1e-10, max_iter: int = 8) -> np.ndarray:
+    """:func:`level_state`, with every elastic joint stretched to carry its hover tension.
+
+    A rigid formation gets :func:`level_state` unchanged.  With elastic cables the springs
+    must hold the weight at t = 0, else the flight starts with a drop: Gauss-Newton on the
+    stretches and the thrusts for zero accelerations (the stretch accelerations included).
+    The right-hand side is affine in the thrusts (exact columns); the stretch columns are
+    one-sided differences toward stretching (a spring at s = 0 is slack behind it).  The
+    geometry barely changes with the millimetre stretches, so it converges in two or three
+    steps.
+
+    Raises
+    ------
+    ValueError
+        If the accelerations left stay above ``tol`` (no level hover exists).
+    """
+    x = level_state(model, root_position)
+    L = model.layout
+    if not L.sliders:
+        return x
+    s_slots, _ = stretch_slots(L)
+    acc = velocity_slots(L)
+    k, _ = spring_constants(L, params)
+    h = 1e-7 * float(np.max(1.0 / k))  # metres: about 1e-7 N of tension
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        thrusts, _ = thrust_solution(model, x, params)
+        u = model.zero_input()
+        for q, f in zip(L.quadrotors, thrusts, strict=True):
+            u[L.input_index(f"{q}.thrust")] = f
+        return model.rhs(0.0, x, u, params)[acc]
+
+    r = residual(x)
+    for _ in range(max_iter):
+        if np.abs(r).max() < tol:
+            return x
+        cols = []
+        for slot in s_slots:
+            xs = x.copy()
+            xs[slot] += h
+            cols.append((residual(xs) - r) / h)
+        step, *_ = np.linalg.lstsq(np.column_stack(cols), -r, rcond=None)
+        x = x.copy()
+        x[s_slots] = np.maximum(x[s_slots] + step, 0.0)
+        r = residual(x)
+    if np.abs(r).max() < tol:
+        return x
+    raise ValueError(f"{L.name}: no level hover on the elastic cables (accelerations "
+                     f"{np.abs(r).max():.3g} remain)")
+
+
 def thrust_solution(model: Model, x: np.ndarray,
                     params: np.ndarray) -> tuple[np.ndarray, float]:
     """Least-squares quadrotor thrusts that zero every acceleration at state ``x``.
@@ -80,7 +134,7 @@ def thrust_solution(model: Model, x: np.ndarray,
     """
     L = model.layout
     u0 = model.zero_input()
-    acc = slice(L.nx - L.nv, L.nx)
+    acc = velocity_slots(L)
     f0 = model.rhs(0.0, x, u0, params)[acc]
     cols = []
     for q in L.quadrotors:
@@ -106,7 +160,7 @@ def hover_thrusts(model: Model, params: np.ndarray,
         If the best thrusts leave an acceleration above 1e-9 (no level hover exists).
     """
     L = model.layout
-    x = level_state(model) if x is None else x
+    x = hover_state(model, params) if x is None else x
     thrust, residual = thrust_solution(model, x, params)
     if residual > 1e-9:
         raise ValueError(f"{L.name}: no level hover with vertical thrusts (accelerations "
@@ -298,6 +352,10 @@ def solve_trim(model: Model, velocity: Sequence[float] = (0.0, 0.0, 0.0),
         quadrotor tilted beyond 90 degrees.
     """
     L = model.layout
+    if L.sliders:
+        raise UserError(f"{L.name} has elastic cables: the trim solver (and so linearize and "
+                        "the full-formation LQR) does not support them yet; hover states come "
+                        "from slungload.trim.hover_state", L.name)
     name = L.name
     p = model.default_params.copy() if params is None else np.asarray(params, dtype=float)
     v = np.asarray(velocity, dtype=float)

@@ -158,11 +158,11 @@ class RotorLimits:
         dict of str to RotorLimits
             Quadrotor name to its limits, layout order.
         """
-        from slungload.trim import level_state, thrust_solution
+        from slungload.trim import hover_state, thrust_solution
 
         p = model.default_params if params is None else np.asarray(params, dtype=float)
         # Least squares even where no exact level hover exists: this only sizes the rotors.
-        thrusts, _ = thrust_solution(model, level_state(model), p)
+        thrusts, _ = thrust_solution(model, hover_state(model, p), p)
         out = {}
         for q, thrust in zip(model.layout.quadrotors, thrusts, strict=True):
             k_f = float(model.body_spec(q).get("thrust_coefficient", K_F))

@@ -36,7 +36,7 @@ from slungload.flight.result import QuadSetup
 from slungload.model import Model, load_model
 from slungload.rotation import quat_to_euler
 from slungload.scenarios.flight import FlightScenario
-from slungload.trim import level_state, thrust_solution
+from slungload.trim import hover_state, thrust_solution
 
 
 def quad_params(model: Model, params: np.ndarray, quad: str) -> QuadrotorParams:
@@ -155,7 +155,7 @@ def prepare(scenario: FlightScenario, backend: str = "c",
         sized = RotorLimits.for_model(m, p, min_rpm=s.rotors.min_rpm)
         s = replace(s, rotors=RotorLimits(min_rpm=s.rotors.min_rpm, k_f=s.rotors.k_f,
                                           max_rpm=max(r.max_rpm for r in sized.values())))
-    x0 = level_state(m, s.load_position)
+    x0 = hover_state(m, p, s.load_position)  # elastic cables: already carrying the weight
     thrusts, trim_residual = thrust_solution(m, x0, p)
     designs: dict[QuadrotorParams, ChannelGains] = {}
     quads = []

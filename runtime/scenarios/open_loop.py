@@ -49,11 +49,12 @@ from slungload import integrate, output, tension
 from slungload.control.rotors import forces_to_inputs, inputs_to_physical
 from slungload.derive import validation as val
 from slungload.derive.errors import UserError
+from slungload.elastic import stretch_slots
 from slungload.feedback import Progress
 from slungload.model.core import BACKENDS, Model, load_model
 from slungload.params import checked_params
 from slungload.state import make_state
-from slungload.trim import hover_thrusts
+from slungload.trim import hover_state, hover_thrusts
 
 TOP = {"topology", "duration", "output_rate", "integrator", "step", "backend", "params",
        "initial", "input", "description", "stop_on_compression"}
@@ -310,6 +311,11 @@ def run_scenario(scenario: Scenario, out_dir: Path, progress: bool = True) -> di
                                 scenario.source, val.entry_of(table, body))
     x0 = make_state(model, scenario.position, scenario.velocity, scenario.attitudes,
                     scenario.rates)
+    if model.layout.sliders:
+        # Elastic cables start stretched by their level-hover tension (not slack), whatever
+        # the initial attitudes: a start from rest then does not begin with a free fall.
+        s_slots, _ = stretch_slots(model.layout)
+        x0[s_slots] = hover_state(model, params)[s_slots]
     schedule = _input_vectors(model, scenario, params)
     zero = np.zeros(model.layout.nu)
 

@@ -137,8 +137,13 @@ COLUMN_FAMILIES: tuple[ColumnFamily, ...] = (
                  "world NED"),
     ColumnFamily("body", ("wx", "wy", "wz"), "rad/s", "angular velocity", "body"),
     ColumnFamily("cable", ("tension_top", "tension_bottom"), "N",
-                 "axial force at the cable body's top / bottom joint, positive when it pulls",
-                 "along the cable"),
+                 "axial force at the cable body's top / bottom joint, positive when it pulls "
+                 "(at an elastic joint: its spring's pull, >= 0)", "along the cable"),
+    ColumnFamily("cable", ("top.s", "bottom.s"), "m",
+                 "stretch of an elastic cable's spring at that end's joint (> 0 pulls, <= 0 "
+                 "slack); only for cables with a stiffness", "along the cable"),
+    ColumnFamily("cable", ("top.sdot", "bottom.sdot"), "m/s",
+                 "rate of that stretch", "along the cable"),
     ColumnFamily("cable", ("tilt",), "rad",
                  "angle from the vertical (world down) of the cable body's axis; for a cable "
                  "split into links, of the line from its top to its bottom", "world NED",

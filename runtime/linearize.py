@@ -59,6 +59,9 @@ def minimal_state_names(model: Model) -> tuple[str, ...]:
 def tangent_maps(model: Model, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``P = d x / d z`` (nx, nz) and its left inverse ``T`` (nz, nx) at the full state ``x``."""
     L = model.layout
+    if L.sliders:
+        raise UserError(f"{L.name} has elastic cables: linearize does not support them yet",
+                        L.name)
     nb = len(L.bodies)
     nz = 6 + 6 * nb
     P = np.zeros((L.nx, nz))
@@ -249,6 +252,9 @@ def _output_rows(model: Model, x: np.ndarray, params: np.ndarray,
     zero trim rates the velocities do not depend on the attitudes to first order.
     """
     L = model.layout
+    if L.sliders:
+        raise UserError(f"{L.name} has elastic cables: linearize does not support them yet",
+                        L.name)
     nb = len(L.bodies)
     nz = 6 + 6 * nb
     minimal = minimal_state_names(model)

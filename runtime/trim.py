@@ -68,54 +68,39 @@ def level_state(model: Model, root_position: tuple[float, float, float] = (0.0, 
 def hover_state(model: Model, params: np.ndarray,
                 root_position: tuple[float, float, float] = (0.0, 0.0, -10.0),
                 tol: float = 1e-10, max_iter: int = 8) -> np.ndarray:
-    """:func:`level_state`, with every elastic joint stretched to carry its hover tension.
+    """:func:`level_state` with every elastic joint stretched to carry its hover tension.
 
-    A rigid formation gets :func:`level_state` unchanged.  With elastic cables the springs
-    must hold the weight at t = 0, else the flight starts with a drop: Gauss-Newton on the
-    stretches and the thrusts for zero accelerations (the stretch accelerations included).
-    The right-hand side is affine in the thrusts (exact columns); the stretch columns are
-    one-sided differences toward stretching (a spring at s = 0 is slack behind it).  The
-    geometry barely changes with the millimetre stretches, so it converges in two or three
-    steps.
-
-    Raises
-    ------
-    ValueError
-        If the accelerations left stay above ``tol`` (no level hover exists).
+    Else the flight starts with a drop.  Gauss-Newton on the stretches for zero accelerations
+    (stretch accelerations included) with the thrusts of :func:`thrust_solution`; stretch
+    columns are one-sided differences toward stretching (a spring at s = 0 is slack behind).
+    The millimetre stretches barely move the geometry: two or three steps.  A rigid formation
+    gets :func:`level_state`; ``ValueError`` if accelerations above ``tol`` remain.
     """
-    x = level_state(model, root_position)
-    L = model.layout
+    x, L = level_state(model, root_position), model.layout
     if not L.sliders:
         return x
-    s_slots, _ = stretch_slots(L)
-    acc = velocity_slots(L)
-    k, _ = spring_constants(L, params)
-    h = 1e-7 * float(np.max(1.0 / k))  # metres: about 1e-7 N of tension
+    s_slots, acc = stretch_slots(L)[0], velocity_slots(L)
+    h = 1e-7 * float(np.max(1.0 / spring_constants(L, params)[0]))  # 1e-7 N of tension
 
     def residual(x: np.ndarray) -> np.ndarray:
-        thrusts, _ = thrust_solution(model, x, params)
         u = model.zero_input()
-        for q, f in zip(L.quadrotors, thrusts, strict=True):
-            u[L.input_index(f"{q}.thrust")] = f
+        u[[L.input_index(f"{q}.thrust") for q in L.quadrotors]] = thrust_solution(
+            model, x, params)[0]
         return model.rhs(0.0, x, u, params)[acc]
 
     r = residual(x)
     for _ in range(max_iter):
         if np.abs(r).max() < tol:
             return x
-        cols = []
-        for slot in s_slots:
-            xs = x.copy()
-            xs[slot] += h
-            cols.append((residual(xs) - r) / h)
-        step, *_ = np.linalg.lstsq(np.column_stack(cols), -r, rcond=None)
+        cols = [(residual(x + h * np.eye(L.nx)[i]) - r) / h for i in s_slots]
         x = x.copy()
-        x[s_slots] = np.maximum(x[s_slots] + step, 0.0)
+        x[s_slots] = np.maximum(x[s_slots] + np.linalg.lstsq(np.column_stack(cols), -r,
+                                                             rcond=None)[0], 0.0)
         r = residual(x)
-    if np.abs(r).max() < tol:
-        return x
-    raise ValueError(f"{L.name}: no level hover on the elastic cables (accelerations "
-                     f"{np.abs(r).max():.3g} remain)")
+    if np.abs(r).max() >= tol:
+        raise ValueError(f"{L.name}: no level hover on the elastic cables (accelerations "
+                         f"{np.abs(r).max():.3g} remain)")
+    return x
 
 
 def thrust_solution(model: Model, x: np.ndarray,

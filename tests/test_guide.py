@@ -64,6 +64,7 @@ points = [[0, 0, 0, 0, 0], [0.5, 0, 0, 0, 0], [0.5, 1, 0, 0, 20], [2, 1, 0, 0, 2
 """
 
 RUNS = [("open", "two_quad", "cable1", "quad1"), ("open", "three_quad_k4", "cable1_1", "quad1"),
+        ("open", "three_quad_k4_elastic", "cable1_1", "quad1"),
         ("flight", "two_quad", "", ""), ("flight", "three_quad_k4", "", "")]
 
 

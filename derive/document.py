@@ -135,4 +135,9 @@ def document_view(layout: Layout) -> dict[str, Any]:
     blocks = {k: sp.latex(v) for k, v in
               {"A": A, "R": R, "M": M, "U": U, "tau": tau, "nu": nu, "G": G,
                "xdot": xdot, "ydot": ydot, "f": fvec}.items()}
-    return {"per_body": per_body, "constraints": constraints, "blocks": blocks}
+    sliders = [{"joint": next(k + 1 for k, e in enumerate(edges) if e.joint == sl.joint),
+                "cable": sl.cable, "point": sl.point, "side": "child" if sl.on_child else
+                "parent", "sign": "+" if sl.on_child else "-", "factor": f"{sl.factor:g}"}
+               for sl in layout.sliders]
+    return {"per_body": per_body, "constraints": constraints, "blocks": blocks,
+            "sliders": sliders}

@@ -311,3 +311,9 @@ def test_harsh_step_on_elastic_cables_has_no_compression():
     stretch = [v for k, v in r.columns.items() if k.endswith(".s")]
     assert len(stretch) == 15
     assert min(min(s) for s in stretch) < 0 < max(max(s) for s in stretch)  # slack and taut
+    from slungload.report.validity import cables
+
+    report = "\n".join(cables(r))
+    assert "chain of 4 links, elastic (200 N/m) | 0.000 N" in report
+    assert "No cable pushes" in report and "compression" not in report.replace(
+        "Cable tension and the validity", "")

@@ -34,16 +34,30 @@ def cables(result: FlightResult) -> list[str]:
     out = ["## Cable tension and the validity of the cable model", "",
            "| cable | model | least tension | at | where | least span |",
            "|---|---|---|---|---|---|"]
+    elastic = False
     for cable, m in C["min_tension_N"].items():
         k = links.get(cable, 1)
+        first = result.model.spec.get("segments", {}).get(cable, [cable])[0]
+        stiffness = result.model.body_spec(first).get("stiffness")
         kind = "rigid rod" if k == 1 else f"chain of {k} links"
+        if stiffness is not None:  # a link's stiffness is K times the cable's
+            elastic = True
+            kind += f", elastic ({stiffness / k:g} N/m)"
         span = f"{cols[f'{cable}.span'].min():.3f}" if f"{cable}.span" in cols else "1 (rigid)"
-        out.append(f"| {cable} | {kind} | {m['value']:.3f} N | {m['t_s']:.2f} s | "
+        # Rounding leaves -1e-15 N at a slack spring; print it as the zero it is.
+        least = m["value"] if abs(m["value"]) >= 5e-4 else 0.0
+        out.append(f"| {cable} | {kind} | {least:.3f} N | {m['t_s']:.2f} s | "
                    f"{m['where']} | {span} |")
     out += ["", "Span: distance from the cable's top to its bottom over its length; below 1 "
             "the chain is folded (slack).", ""]
     threshold = C["compression_threshold_N"]
-    if C["rigid_cable_valid"]:
+    if C["rigid_cable_valid"] and elastic:
+        out.append(f"No cable pushes (never below -{threshold:g} N): the elastic joints pull "
+                   "but cannot push, so where a rigid chain would push, its springs go slack. "
+                   "The tension at an elastic joint is its spring's pull along the link; the "
+                   "joint also carries a sideways force where the chain folds, which is not "
+                   "tension.")
+    elif C["rigid_cable_valid"]:
         out.append(f"Every cable stays in tension (never below -{threshold:g} N): a rope would "
                    "behave like the rigid cables of this model.")
     else:

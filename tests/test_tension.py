@@ -202,7 +202,7 @@ def test_four_links_fold_instead_of_pushing(harsh):
     # What compression is left is short: snatch spikes, not a second of pushing. The leader's
     # chain pushes for a ninth of the rod's time; the followers' only at single samples, when
     # the leader's chain snatches taut (inextensible links: nearly an impact, so the spikes are
-    # deep, -7 N, and the issue's "no compression with K = 4" is not met; README, K table).
+    # deep, -7 N; elastic links remove them: test_elastic.py, README's K table).
     comp = S["cables"]["compression"]
     assert _compressed_s(comp["cable1"]) < _compressed_s(rigid["cables"]["compression"]
                                                           ["cable1"]) / 5

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from slungload.derive.errors import UserError
 from slungload.derive.topology import Layout, Slider
 from slungload.model.core import Model
 from slungload.rotation import quat_to_dcm
@@ -65,6 +66,37 @@ def spring_tensions(layout: Layout, states: np.ndarray, params: np.ndarray) -> n
     k, c = spring_constants(layout, params)
     s, sdot = states[..., s_slots], states[..., r_slots]
     return np.where(s > 0, np.maximum(k * s + c * sdot, 0.0), 0.0)
+
+
+def slack_joints(layout: Layout, state: np.ndarray, params: np.ndarray) -> list[str]:
+    """Elastic joints whose spring is not strictly taut at ``state`` (``s <= 0`` or no pull).
+
+    Each as ``joint[i] <a> - <b> (slider <cable>.<point>, s = ... mm)``; empty when
+    every spring law ``step(s) ramp(k s + c sdot)`` is smooth there.
+    """
+    x = np.asarray(state, dtype=float)
+    s_slots, r_slots = stretch_slots(layout)
+    k, c = spring_constants(layout, params)
+    out = []
+    for i, sl in enumerate(layout.sliders):
+        s, sdot = x[s_slots[i]], x[r_slots[i]]
+        if not (s > 0 and k[i] * s + c[i] * sdot > 0):
+            a, b = layout.joints[sl.joint]
+            out.append(f"joint[{sl.joint}] {a} - {b} (slider {sl.name}, s = {1e3 * s:.4g} mm)")
+    return out
+
+
+def require_taut(layout: Layout, state: np.ndarray, params: np.ndarray, what: str) -> None:
+    """Raise a :class:`UserError` if a spring is slack at ``state``: ``what`` needs it smooth.
+
+    A spring at ``s <= 0`` (or pushing, ``k s + c sdot <= 0``) sits on the kink of
+    ``max(0, .)``: no derivative exists there, so no linear model either.
+    """
+    slack = slack_joints(layout, state, params)
+    if slack:
+        raise UserError(f"{what} needs every elastic joint taut (s > 0 and a pull); slack at "
+                        f"this trim: {'; '.join(slack)}; the spring law max(0, k s + c sdot) "
+                        "has no derivative there", layout.name, slack[0].split(" ", 1)[0])
 
 
 def axial_forces(model: Model, states: np.ndarray, forces: np.ndarray) -> np.ndarray:

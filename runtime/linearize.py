@@ -1,8 +1,14 @@
 r"""Linearization of the full formation model around a trim, in minimal local coordinates.
 
-State of the linear model (``6 + 6 nb`` slots, names from :func:`minimal_state_names`)::
+State of the linear model (``6 + 6 nb + 2 ns`` slots, names from :func:`minimal_state_names`)::
 
     root position (3) | attitude error dth_b per body (3 each) | root velocity (3) | body rates
+    | stretches s (ns) | stretch rates sdot (ns)
+
+The last two blocks exist for elastic cables only (``ns`` sliders, :mod:`slungload.elastic`):
+they are ordinary coordinates, named as in the full state (``<cable>.<point>.s``, ``.sdot``).
+The spring law ``step(s) ramp(k s + c sdot)`` is smooth only while every spring is taut, so a
+trim with a slack spring is refused (:func:`slungload.elastic.require_taut`).
 
 The attitude error of body ``b`` is the rotation vector ``dth_b`` with
 ``q_b = q_b,trim (x) exp(dth_b / 2)``: a small rotation in the body's own (trim) frame, named
@@ -11,7 +17,8 @@ body frame, as in the full model.
 
 With ``x = phi(z)`` the map from minimal to full coordinates, its derivative at the trim is
 ``P = d phi / d z`` (identity on positions, velocities and rates; ``Xi(q_b) / 2`` on each
-quaternion, :func:`slungload.trim.quat_right_jacobian`) and ``T`` its left inverse on the tangent
+quaternion, :func:`slungload.trim.quat_right_jacobian`; identity on stretches and their rates)
+and ``T`` its left inverse on the tangent
 space (identity, and ``2 Xi(q_b)^T`` on each quaternion's derivative).  Then
 
     A = T (d f / d x) P,        B = T (d f / d u)
@@ -39,6 +46,7 @@ import numpy as np
 
 from slungload import modes as _modes
 from slungload.derive.errors import UserError
+from slungload.elastic import require_taut
 from slungload.model.core import Model
 from slungload.rotation import quat_conj, quat_exp, quat_log, quat_mul, quat_right_jacobian
 from slungload.trim import Trim
@@ -47,23 +55,31 @@ FORMATS = ("npz", "mat", "json")
 
 
 def minimal_state_names(model: Model) -> tuple[str, ...]:
-    """Names of the minimal state: ``<root>.x..z``, ``<b>.thx..thz``, ``<root>.vx..``, rates."""
+    """Names of the minimal state: ``<root>.x..z``, ``<b>.thx..thz``, ``<root>.vx..``, rates.
+
+    Then, for elastic cables, every slider's ``<cable>.<point>.s`` and ``.sdot`` (full state
+    order).
+    """
     L = model.layout
     names = [f"{L.root}.{c}" for c in "xyz"]
     names += [f"{b}.th{c}" for b in L.bodies for c in "xyz"]
     names += [f"{L.root}.v{c}" for c in "xyz"]
     names += [f"{b}.w{c}" for b in L.bodies for c in "xyz"]
+    names += list(L.state_names[3 + 4 * len(L.bodies) + 3 + 3 * len(L.bodies):])
     return tuple(names)
+
+
+def minimal_size(model: Model) -> int:
+    """Number of minimal coordinates, ``6 + 6 nb + 2 ns``."""
+    L = model.layout
+    return 6 + 6 * len(L.bodies) + 2 * len(L.sliders)
 
 
 def tangent_maps(model: Model, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``P = d x / d z`` (nx, nz) and its left inverse ``T`` (nz, nx) at the full state ``x``."""
     L = model.layout
-    if L.sliders:
-        raise UserError(f"{L.name} has elastic cables: linearize does not support them yet",
-                        L.name)
     nb = len(L.bodies)
-    nz = 6 + 6 * nb
+    nz = minimal_size(model)
     P = np.zeros((L.nx, nz))
     T = np.zeros((nz, L.nx))
     P[0:3, 0:3] = T[0:3, 0:3] = np.eye(3)
@@ -87,7 +103,7 @@ def to_minimal(model: Model, x_trim: np.ndarray, x: np.ndarray) -> np.ndarray:
     """
     L = model.layout
     nb = len(L.bodies)
-    z = np.zeros(6 + 6 * nb)
+    z = np.zeros(minimal_size(model))
     z[0:3] = x[0:3] - x_trim[0:3]
     for k, i in enumerate(L.quaternion_slots):
         z[3 + 3 * k:6 + 3 * k] = quat_log(quat_mul(quat_conj(x_trim[i:i + 4]), x[i:i + 4]))
@@ -249,18 +265,20 @@ def _output_rows(model: Model, x: np.ndarray, params: np.ndarray,
     perturbation ``C_k (I + [dth_k]x)`` moves ``C_k r_k`` by ``C_k (dth_k x r_k)``: the same
     coefficient as ``w_k``.  So ``d p_b / d dth_k = d v_b / d w_k``, which the model's own
     kinematics gives exactly, being linear in the rates: evaluate it with unit rates.  With
-    zero trim rates the velocities do not depend on the attitudes to first order.
+    zero trim rates the velocities do not depend on the attitudes to first order.  Likewise a
+    stretch ``s`` shifts an attach point by ``s u`` along the cable axis ``u``, as its rate
+    ``sdot`` moves it: ``d p_b / d s = d v_b / d sdot``.
     """
     L = model.layout
-    if L.sliders:
-        raise UserError(f"{L.name} has elastic cables: linearize does not support them yet",
-                        L.name)
     nb = len(L.bodies)
-    nz = 6 + 6 * nb
+    nz = minimal_size(model)
     minimal = minimal_state_names(model)
     index = {n: i for i, n in enumerate(minimal)}
     C = np.zeros((len(names), nz))
-    v0 = 3 + 4 * nb
+    v0, ns = 3 + 4 * nb, len(L.sliders)
+    # Body rates and stretch rates: velocities are linear in them, and a stretch moves the
+    # positions as its rate moves the velocities (positions are linear in the stretches).
+    rates = list(range(v0 + 3, v0 + 3 + 3 * nb)) + list(range(L.nx - ns, L.nx))
     dv_dw = None
     for r, n in enumerate(names):
         if n in index:
@@ -280,22 +298,25 @@ def _output_rows(model: Model, x: np.ndarray, params: np.ndarray,
             C[r, 3 + 3 * k:6 + 3 * k] = _euler_gradients(q)[what] @ quat_right_jacobian(q) / 2
             continue
         if dv_dw is None:
-            if np.any(x[v0 + 3:]):
+            if np.any(x[rates]):
                 raise ValueError("kinematic outputs are linearized at zero body rates only")
             base = np.array(x, dtype=float)
-            base[v0:] = 0.0
-            dv_dw = np.empty((nb, 3, 3 * nb))
-            for j in range(3 * nb):
+            base[v0:v0 + 3] = 0.0
+            base[rates] = 0.0
+            dv_dw = np.empty((nb, 3, len(rates)))
+            for j, slot in enumerate(rates):
                 xj = base.copy()
-                xj[v0 + 3 + j] = 1.0
+                xj[slot] = 1.0
                 dv_dw[:, :, j] = model.velocities(xj, params)
         c = "xyz".index(what[-1])
         if what in ("x", "y", "z"):
             C[r, c] = 1.0
-            C[r, 3:3 + 3 * nb] = dv_dw[k, c]
+            C[r, 3:3 + 3 * nb] = dv_dw[k, c, :3 * nb]
+            C[r, nz - 2 * ns:nz - ns] = dv_dw[k, c, 3 * nb:]
         else:
             C[r, 3 + 3 * nb + c] = 1.0
-            C[r, 6 + 3 * nb:] = dv_dw[k, c]
+            C[r, 6 + 3 * nb:6 + 6 * nb] = dv_dw[k, c, :3 * nb]
+            C[r, nz - ns:] = dv_dw[k, c, 3 * nb:]
     return C
 
 
@@ -325,6 +346,7 @@ def linearize(model: Model, trim: Trim, *, outputs: Sequence[str] | None = None,
     if trim.model != L.name:
         raise UserError(f"trim is for {trim.model!r}, model is {L.name!r}", L.name)
     x, u, p = trim.x, trim.u, trim.params
+    require_taut(L, x, p, "linearize")
     jx, ju = model.jacobians(x, u, p)
     P, T = tangent_maps(model, x)
     A = T @ jx @ P

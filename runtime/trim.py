@@ -28,6 +28,12 @@ that guess is already exact (level bodies, vertical cables, zero torques).
 The iteration is Gauss-Newton with the model's automatic-differentiation Jacobians
 (``Model.jacobians``) chained through the quaternion map, with step halving when a step does
 not reduce the residual, and (if the direct solve fails) continuation in the velocity.
+
+Elastic cables add every slider's stretch ``s`` to the unknowns (in units of the stretch that
+carries the mean hover thrust) and its acceleration to the equations; the stretch rates are
+zero.  The guess is :func:`hover_state`'s stretches, where every spring is taut, so the spring
+law is smooth along the iteration.  A trim may leave a spring slack (a cable that carries
+nothing); :func:`slungload.elastic.require_taut` tells the linearization, which needs it taut.
 """
 
 from __future__ import annotations
@@ -41,6 +47,7 @@ import numpy as np
 from slungload.control.ops import NUMPY
 from slungload.derive.errors import UserError
 from slungload.elastic import spring_constants, stretch_slots, velocity_slots
+from slungload.hover import hover_state, hover_thrusts, level_state, thrust_solution
 from slungload.model.core import Model
 from slungload.rotation import (
     quat_exp,
@@ -51,106 +58,12 @@ from slungload.rotation import (
     wrap_angle,
     yaw_quat,
 )
-from slungload.state import make_state
+
+__all__ = ["DEFAULT_TOL", "Trim", "hover", "hover_state", "hover_thrusts", "level_flight",
+           "level_state", "parse_trim", "solve_trim", "thrust_solution"]
 
 DEFAULT_TOL = 1e-9
 """Largest acceleration accepted at a trim (m/s^2 and rad/s^2)."""
-
-
-# --- hover thrusts: one linear solve at a level state ------------------------------------
-
-def level_state(model: Model, root_position: tuple[float, float, float] = (0.0, 0.0, -10.0)
-                ) -> np.ndarray:
-    """Every body level and at rest, cables vertical, the root at ``root_position``."""
-    return make_state(model, root_position)
-
-
-def hover_state(model: Model, params: np.ndarray,
-                root_position: tuple[float, float, float] = (0.0, 0.0, -10.0),
-                tol: float = 1e-10, max_iter: int = 8) -> np.ndarray:
-    """:func:`level_state` with every elastic joint stretched to carry its hover tension.
-
-    Else the flight starts with a drop.  Gauss-Newton on the stretches for zero accelerations
-    (stretch accelerations included) with the thrusts of :func:`thrust_solution`; stretch
-    columns are one-sided differences toward stretching (a spring at s = 0 is slack behind).
-    The millimetre stretches barely move the geometry: two or three steps.  A rigid formation
-    gets :func:`level_state`; ``ValueError`` if accelerations above ``tol`` remain.
-    """
-    x, L = level_state(model, root_position), model.layout
-    if not L.sliders:
-        return x
-    s_slots, acc = stretch_slots(L)[0], velocity_slots(L)
-    h = 1e-7 * float(np.max(1.0 / spring_constants(L, params)[0]))  # 1e-7 N of tension
-
-    def residual(x: np.ndarray) -> np.ndarray:
-        u = model.zero_input()
-        u[[L.input_index(f"{q}.thrust") for q in L.quadrotors]] = thrust_solution(
-            model, x, params)[0]
-        return model.rhs(0.0, x, u, params)[acc]
-
-    r = residual(x)
-    for _ in range(max_iter):
-        if np.abs(r).max() < tol:
-            return x
-        cols = [(residual(x + h * np.eye(L.nx)[i]) - r) / h for i in s_slots]
-        x = x.copy()
-        x[s_slots] = np.maximum(x[s_slots] + np.linalg.lstsq(np.column_stack(cols), -r,
-                                                             rcond=None)[0], 0.0)
-        r = residual(x)
-    if np.abs(r).max() >= tol:
-        raise ValueError(f"{L.name}: no level hover on the elastic cables (accelerations "
-                         f"{np.abs(r).max():.3g} remain)")
-    return x
-
-
-def thrust_solution(model: Model, x: np.ndarray,
-                    params: np.ndarray) -> tuple[np.ndarray, float]:
-    """Least-squares quadrotor thrusts that zero every acceleration at state ``x``.
-
-    The right-hand side is affine in the inputs, so one evaluation per thrust column gives the
-    linear problem; for a statically indeterminate formation the smallest-norm thrusts.
-
-    Returns
-    -------
-    thrusts : numpy.ndarray
-        One thrust (N) per quadrotor, layout order.
-    residual : float
-        Largest acceleration left over; about 1e-12 when ``x`` can be an equilibrium.
-    """
-    L = model.layout
-    u0 = model.zero_input()
-    acc = velocity_slots(L)
-    f0 = model.rhs(0.0, x, u0, params)[acc]
-    cols = []
-    for q in L.quadrotors:
-        u = u0.copy()
-        u[L.input_index(f"{q}.thrust")] = 1.0
-        cols.append(model.rhs(0.0, x, u, params)[acc] - f0)
-    B = np.column_stack(cols)
-    thrusts, *_ = np.linalg.lstsq(B, -f0, rcond=None)
-    return thrusts, float(np.abs(B @ thrusts + f0).max())
-
-
-def hover_thrusts(model: Model, params: np.ndarray,
-                  x: np.ndarray | None = None) -> dict[str, float]:
-    """Thrust of each quadrotor that makes every acceleration zero at the level state.
-
-    The right-hand side is affine in the inputs, so the thrusts solve a linear least-squares
-    problem on the thrust columns; the residual says whether the formation can hover level
-    with vertical thrust alone (it can when the load hangs below its attach points' centroid).
-
-    Raises
-    ------
-    ValueError
-        If the best thrusts leave an acceleration above 1e-9 (no level hover exists).
-    """
-    L = model.layout
-    x = hover_state(model, params) if x is None else x
-    thrust, residual = thrust_solution(model, x, params)
-    if residual > 1e-9:
-        raise ValueError(f"{L.name}: no level hover with vertical thrusts (accelerations "
-                         f"{residual:.3g} remain)")
-    return dict(zip(L.quadrotors, map(float, thrust), strict=True))
 
 
 # --- the trim --------------------------------------------------------------------------------
@@ -207,8 +120,7 @@ def level_flight(model: Model, velocity: Sequence[float] | float,
 
 def _slots(model: Model):
     L = model.layout
-    nb = len(L.bodies)
-    vel = np.arange(3 + 4 * nb, L.nx)
+    vel = np.array(velocity_slots(L), dtype=int)
     rotor = np.array([L.input_index(f"{q}.{c}") for q in L.quadrotors
                       for c in ("thrust", "tx", "ty", "tz")], dtype=int)
     return vel, rotor
@@ -221,7 +133,9 @@ def _scales(model: Model, params: np.ndarray) -> np.ndarray:
     weight = params[pn["g"]] * sum(params[pn[f"{b}.mass"]] for b in L.bodies)
     share = abs(weight) / len(L.quadrotors) or 1.0
     per_quad = [share, 0.01 * share, 0.01 * share, 0.01 * share]
-    return np.concatenate([np.ones(3 * len(L.bodies)), np.tile(per_quad, len(L.quadrotors))])
+    stretch = share / spring_constants(L, params)[0] if L.sliders else np.zeros(0)
+    return np.concatenate([np.ones(3 * len(L.bodies)), np.tile(per_quad, len(L.quadrotors)),
+                           stretch])
 
 
 def _residual_and_jacobian(model: Model, x: np.ndarray, u: np.ndarray, p: np.ndarray,
@@ -236,12 +150,14 @@ def _residual_and_jacobian(model: Model, x: np.ndarray, u: np.ndarray, p: np.nda
         return r, None
     jx, ju = model.jacobians(x, u, p)
     nb = len(L.bodies)
-    J = np.zeros((len(r), 3 * nb + len(rotor)))
+    s_slots = stretch_slots(L)[0]
+    J = np.zeros((len(r), 3 * nb + len(rotor) + len(s_slots)))
     for k, (i, q) in enumerate(zip(L.quaternion_slots, quats, strict=True)):
         dq = 0.5 * quat_right_jacobian(q)
         J[:len(vel), 3 * k:3 * k + 3] = jx[np.ix_(vel, range(i, i + 4))] @ dq
         J[len(vel) + k, 3 * k:3 * k + 3] = quat_yaw_gradient(q) @ dq
-    J[:len(vel), 3 * nb:] = ju[np.ix_(vel, rotor)]
+    J[:len(vel), 3 * nb:3 * nb + len(rotor)] = ju[np.ix_(vel, rotor)]
+    J[:len(vel), 3 * nb + len(rotor):] = jx[np.ix_(vel, s_slots)]
     return r, J
 
 
@@ -259,6 +175,12 @@ def _initial_guess(model: Model, p: np.ndarray, velocity: np.ndarray,
     weight = p[pn["g"]] * sum(p[pn[f"{b}.mass"]] for b in L.bodies)
     for q in L.quadrotors:
         u[L.input_index(f"{q}.thrust")] = weight / len(L.quadrotors)
+    if L.sliders:
+        s_slots = stretch_slots(L)[0]
+        try:
+            x[s_slots] = hover_state(model, p)[s_slots]
+        except ValueError:  # no level hover: every spring carrying a quadrotor's share
+            x[s_slots] = (weight / len(L.quadrotors)) / spring_constants(L, p)[0]
     return x, u
 
 
@@ -268,6 +190,8 @@ def _newton(model: Model, x: np.ndarray, u: np.ndarray, p: np.ndarray, heading: 
     L = model.layout
     nb = len(L.bodies)
     _, rotor = _slots(model)
+    s_slots = stretch_slots(L)[0]
+    n_rot = 3 * nb + len(rotor)
     scale = _scales(model, p)
     r, J = _residual_and_jacobian(model, x, u, p, heading)
     norm = float(np.linalg.norm(r))
@@ -283,7 +207,8 @@ def _newton(model: Model, x: np.ndarray, u: np.ndarray, p: np.ndarray, heading: 
             for k, i in enumerate(L.quaternion_slots):
                 qn = quat_mul(x[i:i + 4], quat_exp(lam * step[3 * k:3 * k + 3]))
                 xt[i:i + 4] = qn / np.linalg.norm(qn)
-            ut[rotor] = u[rotor] + lam * step[3 * nb:]
+            ut[rotor] = u[rotor] + lam * step[3 * nb:n_rot]
+            xt[s_slots] = x[s_slots] + lam * step[n_rot:]
             rt, _ = _residual_and_jacobian(model, xt, ut, p, heading, want_jacobian=False)
             nt = float(np.linalg.norm(rt))
             if np.isfinite(nt) and nt < norm:
@@ -337,10 +262,6 @@ def solve_trim(model: Model, velocity: Sequence[float] = (0.0, 0.0, 0.0),
         quadrotor tilted beyond 90 degrees.
     """
     L = model.layout
-    if L.sliders:
-        raise UserError(f"{L.name} has elastic cables: the trim solver (and so linearize and "
-                        "the full-formation LQR) does not support them yet; hover states come "
-                        "from slungload.trim.hover_state", L.name)
     name = L.name
     p = model.default_params.copy() if params is None else np.asarray(params, dtype=float)
     v = np.asarray(velocity, dtype=float)

@@ -41,7 +41,7 @@ import numpy as np
 import scipy.linalg
 
 from slungload.derive.errors import UserError
-from slungload.linearize import Linearization, linearize
+from slungload.linearize import Linearization, linearize, minimal_size
 from slungload.model.core import Model
 from slungload.rotation import quat_conj, quat_log, quat_mul, quat_rotate, yaw_quat
 from slungload.trim import Trim, hover
@@ -149,10 +149,13 @@ def _rz(psi: float) -> np.ndarray:
 
 
 def default_weights(model: Model) -> tuple[np.ndarray, np.ndarray]:
-    """Bryson-rule weights: 1 m, 0.2 rad, 1 m/s, 2 rad/s on the state; 2 N, 0.1 N m inputs."""
-    nb = len(model.layout.bodies)
+    """Bryson-rule weights: 1 m, 0.2 rad, 1 m/s, 2 rad/s on the state; 2 N, 0.1 N m inputs.
+
+    Elastic joints: 1 cm of stretch and 1 m/s of stretch rate.
+    """
+    nb, ns = len(model.layout.bodies), len(model.layout.sliders)
     q = np.concatenate([np.full(3, 1.0), np.full(3 * nb, 1 / 0.2**2), np.full(3, 1.0),
-                        np.full(3 * nb, 1 / 2.0**2)])
+                        np.full(3 * nb, 1 / 2.0**2), np.full(ns, 1 / 0.01**2), np.ones(ns)])
     r = np.tile([1 / 2.0**2, 1 / 0.1**2, 1 / 0.1**2, 1 / 0.1**2], len(model.layout.quadrotors))
     return np.diag(q), np.diag(r)
 
@@ -222,8 +225,11 @@ class FormationLQR:
         nb = len(L.bodies)
         xt = self.trim.x
         Rt = _rz(psi).T
-        z = np.zeros(6 + 6 * nb)
+        z = np.zeros(minimal_size(self.model))
         z[0:3] = Rt @ (x[0:3] - position)
+        ns = len(L.sliders)
+        if ns:  # stretches and their rates: plain differences (slot order is the same)
+            z[len(z) - 2 * ns:] = x[L.nx - 2 * ns:] - xt[L.nx - 2 * ns:]
         v0 = 3 + 4 * nb
         z[3 + 3 * nb:6 + 3 * nb] = Rt @ x[v0:v0 + 3]
         yaw = yaw_quat(psi)
@@ -326,10 +332,12 @@ def design(model: Model, params: np.ndarray | None = None, *, Q: np.ndarray | No
     # Linear steady state per unit heading-frame velocity: acceleration rows of A z + B du = 0
     # with the velocity part of z given, position and rates zero; minimum-norm in the attitude
     # errors and inputs.
-    nb = len(model.layout.bodies)
-    att = np.arange(3, 3 + 3 * nb)
+    # Elastic joints: stretches are shape unknowns like the attitudes, stretch accelerations
+    # equations.
+    nb, ns = len(model.layout.bodies), len(model.layout.sliders)
+    att = np.r_[3:3 + 3 * nb, n - 2 * ns:n - ns]
     vel = np.arange(3 + 3 * nb, 6 + 3 * nb)
-    acc = np.arange(3 + 3 * nb, 6 + 6 * nb)
+    acc = np.r_[3 + 3 * nb:6 + 6 * nb, n - ns:n]
     M = np.hstack([A[np.ix_(acc, att)], B[acc]])
     sol = np.linalg.lstsq(M, -A[np.ix_(acc, vel)], rcond=None)[0]
     ss_state = np.zeros((n, 3))

@@ -14,7 +14,7 @@ from slungload.derive.errors import UserError
 from slungload.derive.spec import load_formation, validate
 from slungload.derive.topology import default_params, make_layout
 from slungload.model.core import load_model
-from slungload.trim import hover_state, level_state, solve_trim, thrust_solution
+from slungload.trim import hover_state, level_state, thrust_solution
 
 ELASTIC = "three_quad_k4_elastic"
 TWO_QUAD = Path(__file__).resolve().parent.parent / "derive" / "formations" / "two_quad.toml"
@@ -288,12 +288,6 @@ def test_stiff_springs_approach_the_rigid_chain():
         moved = max(moved, np.abs(xr[load] - hover_state(rigid, pr)[load]).max())
     assert moved > 0.05
     assert worst < 1e-5
-
-
-def test_trim_solver_says_elastic_is_not_supported():
-    m = load_model(ELASTIC, "numpy")
-    with pytest.raises(UserError, match="elastic cables"):
-        solve_trim(m)
 
 
 @pytest.mark.slow

@@ -183,7 +183,16 @@ class Linearization:
         Needs the full minimal state (the model's ``state_names``) and rotor inputs in ``B``.
         """
         cols = _modes.rotor_columns(self.input_names)
-        return _modes.analyse(self.A, self.B[:, cols], self.state_names)
+        # analyse wants configuration coordinates, then their rates in the same order; the
+        # minimal state holds an elastic model's stretches and stretch rates at its end.
+        names = list(self.state_names)
+        ns = sum(n.endswith(".s") for n in names)  # sliders: <cable>.<point>.s, then .sdot
+        n_rigid = len(names) - 2 * ns
+        half = n_rigid // 2
+        order = (list(range(half)) + list(range(n_rigid, n_rigid + ns))
+                 + list(range(half, n_rigid)) + list(range(n_rigid + ns, len(names))))
+        return _modes.analyse(self.A[np.ix_(order, order)], self.B[order][:, cols],
+                              [names[i] for i in order])
 
     def describe(self) -> list[str]:
         """The mode summary in words (:func:`slungload.modes.describe`), a few lines."""

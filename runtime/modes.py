@@ -16,7 +16,8 @@ mode stands for itself and its conjugate.  Each mode is
 - tested for controllability by the PBH test: ``rank [A - lam I, B] < n`` at the mode's mean
   eigenvalue.  ``B`` holds the rotor inputs only (thrust and body torques of every quadrotor):
   the external forces of the model are disturbances, not actuators.  The lost rank is the number
-  of singular values below ``RANK_TOL * ||[A, B]||``; the left singular vectors of those
+  of singular values below ``RANK_TOL`` times the norm (balanced, see Tolerances); the left
+  singular vectors of those
   singular values (``w^H A = lam w^H``, ``w^H B = 0``: a combination of states that evolves as
   ``exp(lam t)`` whatever the inputs do) name the uncontrollable states, every state by name
   (a free spin is its rate: ``cable1.wz``), rates weighted by ``max(|lam|, 1 1/s)``, the
@@ -24,18 +25,24 @@ mode stands for itself and its conjugate.  Each mode is
 
 Tolerances
 ----------
-``tol = MARGINAL_TOL * ||A||_2``.  Rounding perturbs ``A`` by about ``eps ||A||`` and moves a
-simple eigenvalue by as much, but splits a Jordan block of size two by ``sqrt(eps) ||A||``
-(1.5e-8 ``||A||``); ``MARGINAL_TOL = 1e-6`` is 70 times that, and a real part below it (4e-5
-1/s for two_quad) is a time constant of hours, longer than any flight.
+``tol = MARGINAL_TOL * ||A_b||_2``, with ``A_b = D^-1 A D`` the balanced ``A``
+(:func:`scipy.linalg.matrix_balance`; the PBH test below uses ``A_b`` and ``D^-1 B`` too, which
+have the same rank).  The eigenvalue solver balances too, so rounding perturbs ``A_b`` by
+about ``eps ||A_b||`` and moves a simple eigenvalue by as much, but splits a Jordan block of
+size two by ``sqrt(eps) ||A_b||`` (1.5e-8 ``||A_b||``); ``MARGINAL_TOL = 1e-6`` is 70 times
+that, and a real part below it (8.5e-6 1/s for two_quad, 2.2e-3 1/s for three_quad_k4_elastic)
+is a time constant of minutes to days. ``||A||`` itself would not do: an elastic cable's k/m
+entries make it 1.5e6 for three_quad_k4_elastic (balanced 2.2e3, largest eigenvalue 1.2e3
+1/s), and a -0.98 +- 44i bounce would count as marginal.
 
-``RANK_TOL = 1e-7``.  Testing at the mean of a mode's eigenvalues (their trace over the
-invariant subspace, accurate to ``eps ||A||`` even where the eigenvalues themselves are split)
-leaves a smallest singular value of about ``eps ||[A, B]||`` for an uncontrollable mode; even
-testing at a split eigenvalue of a Jordan block leaves ``sqrt(eps) ||A||``.  The tolerance sits
-above both.  The controllable modes of the shipped formations at hover keep at least 9.9e-5
-``||[A, B]||`` (the slowest drag pole of star1; measured at the cable spins: 1e-18), three
-decades above it.
+``RANK_TOL = 1e-10``, on the balanced pair with every input column scaled to ``||A_b||``.
+Testing at the mean of a mode's eigenvalues (their trace over the invariant subspace, accurate
+to ``eps ||A||`` even where the eigenvalues themselves are split) leaves a smallest singular
+value of about ``eps`` for an uncontrollable mode. Measured at the hover of every shipped
+formation (two_quad, three_quad, three_quad_equator, star1, star4, star8, three_quad_k4,
+three_quad_k4_elastic): the lost singular values are at most 6e-17 of the scale, and the
+weakest controllable mode keeps 7.3e-7 (three_quad_k4; 9e-6 to 1e-3 for the others). 1e-10 sits
+six decades above the first and nearly four below the second.
 """
 
 from __future__ import annotations
@@ -48,8 +55,8 @@ import scipy.linalg
 
 MARGINAL_TOL = 1e-6
 """Real parts within ``MARGINAL_TOL * ||A||_2`` of zero are marginal; also the grouping radius."""
-RANK_TOL = 1e-7
-"""Singular values of ``[A - lam I, B]`` below ``RANK_TOL * ||[A, B]||_2`` are lost rank."""
+RANK_TOL = 1e-10
+"""Singular values of the balanced ``[A - lam I, B]`` below ``RANK_TOL`` times its norm are lost."""
 MAX_NAMES = 12
 """States kept per mode: those within half the largest weight, at most this many."""
 SHOWN = 4
@@ -153,9 +160,23 @@ def analyse(A: np.ndarray, B: np.ndarray, state_names: Sequence[str]) -> list[Mo
     if n % 2 or len(state_names) != n:
         raise ValueError("A must be square over configuration coordinates and their rates, "
                          "with one name per state")
+    # Tolerances scale with the balanced A (module docstring). The PBH test runs on the
+    # balanced pair (D^-1 A D, D^-1 B), whose rank is that of (A, B); left vectors map back as
+    # D^-1 w.
+    _, (d, _) = scipy.linalg.matrix_balance(A, permute=False, separate=True)
+    # A state no other state feeds (a free spin's zero row) drives the balancing scale without
+    # bound (1e15 for two_quad); scales are powers of two, and beyond 2^13 they carry nothing.
+    d = np.clip(d, 2.0 ** -13, 2.0 ** 13)
+    Ab = A / d[:, None] * d[None, :]
+    Bb = B / d[:, None]
+    # Each input column scaled to the size of A_b (scaling inputs changes no rank), so that
+    # no actuator is lost below the tolerance only because of its units.
+    size = max(np.linalg.norm(Ab, 2), 1e-300)
+    norms = np.linalg.norm(Bb, axis=0)
+    Bb = Bb[:, norms > 0] * (size / norms[norms > 0])
     eig = np.linalg.eigvals(A)
-    radius = MARGINAL_TOL * max(np.linalg.norm(A, 2), 1e-300)
-    scale = max(np.linalg.norm(np.hstack([A, B]), 2), 1e-300)
+    radius = MARGINAL_TOL * size
+    scale = max(np.linalg.norm(np.hstack([Ab, Bb]), 2), 1e-300)
     coordinates = list(state_names[: n // 2])
     modes = []
     for group in _clusters(eig, radius):
@@ -172,13 +193,13 @@ def analyse(A: np.ndarray, B: np.ndarray, state_names: Sequence[str]) -> list[Mo
 
         _, Z, sdim = scipy.linalg.schur(A.astype(complex), output="complex", sort=chosen)
         states = _named(_coordinate_weights(Z[:, :sdim], lam), coordinates)
-        U, s, _ = np.linalg.svd(np.hstack([A - lam * np.eye(n), B]))
+        U, s, _ = np.linalg.svd(np.hstack([Ab - lam * np.eye(n), Bb]))
         lost = int(np.sum(s < RANK_TOL * scale))
         hidden: tuple[str, ...] = ()
         if lost:
             # Left vectors act on states: in the scaled coordinates (q, v / r) of
             # _coordinate_weights their rate components scale by r instead.
-            W = U[:, n - lost:].copy()
+            W = U[:, n - lost:] / d[:, None]
             W[n // 2:] *= max(abs(lam), 1.0)
             W, _ = np.linalg.qr(W)
             hidden = _named(np.sqrt(np.sum(np.abs(W) ** 2, axis=1)), state_names)

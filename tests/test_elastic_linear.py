@@ -183,6 +183,23 @@ def test_stiff_cables_approach_the_rigid_chain():
     assert np.abs(we).max() > 1e4  # the springs' own modes
 
 
+def test_mode_summary_on_elastic_cables():
+    """Balanced tolerances: the bounce is a stable, controllable mode, and only the twelve
+    links' free spins are uncontrollable (with ||A|| = 1.5e6 as the scale, the bounce came out
+    marginal and the spring modes uncontrollable). The stretches count as configuration."""
+    m = model(ELASTIC)
+    lin = lz.linearize(m, trim.solve_trim(m))
+    modes = lin.modes()
+    bounce = min((mo for mo in modes if abs(abs(mo.eigenvalue) - 56.5) < 1.0),
+                 key=lambda mo: abs(mo.eigenvalue.imag - 56.485))
+    assert bounce.kind == "stable" and bounce.uncontrollable == 0
+    hidden = [mo for mo in modes if mo.uncontrollable]
+    assert sum(mo.uncontrollable for mo in hidden) == 12
+    assert all(name.endswith(".wz") for mo in hidden for name in mo.uncontrollable_states)
+    assert any(name.endswith(".s") for mo in modes for name in mo.states)
+    assert not any(name.endswith(".sdot") for mo in modes for name in mo.states)
+
+
 def test_cli_linearizes_the_elastic_model(tmp_path, capsys):
     out = tmp_path / "x.npz"
     assert main(["linearize", ELASTIC, "--out", str(out)]) == 0

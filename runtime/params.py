@@ -26,7 +26,7 @@ _DRAG = {"kx": 0, "ky": 1, "kz": 2}
 _XYZ = {"x": 0, "y": 1, "z": 2}
 # What spec.validate names in its entries ("body[2] (cable1).inertia") -> our slot prefixes.
 _GROUP = {"mass": ("mass",), "inertia": tuple(_INERTIA), "length": ("length",),
-          "drag": tuple(_DRAG)}
+          "drag": tuple(_DRAG), "stiffness": ("stiffness",), "damping": ("damping",)}
 
 
 def _set(spec: dict[str, Any], key: str, value: float) -> None:
@@ -36,7 +36,7 @@ def _set(spec: dict[str, Any], key: str, value: float) -> None:
         return
     body_name, slot = key.split(".", 1)
     body = next(b for b in spec["body"] if b["name"] == body_name)
-    if slot in ("mass", "length"):
+    if slot in ("mass", "length", "stiffness", "damping"):
         body[slot] = value
     elif slot in _INERTIA:
         i, j = _INERTIA[slot]

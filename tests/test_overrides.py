@@ -151,3 +151,18 @@ def test_simulate_help_lists_the_shipped_scenarios(capsys):
     flights = text.split("built-in flights")[1].split("built-in open-loop")[0]
     assert all(name in flights for name in flight.builtin_flight_scenarios())
     assert "--set KEY=VALUE" in text and "--params FILE.toml" in text
+
+
+@pytest.mark.parametrize("name", ["two_quad", "three_quad_k4", "three_quad_k4_elastic"])
+def test_every_parameter_can_be_overridden(name):
+    """Each parameter name, set to its own default, passes the checks and changes nothing.
+
+    (An elastic cable's stiffness and damping once raised a ValueError traceback here.)
+    """
+    from slungload.model.core import load_model
+    from slungload.params import checked_params
+
+    m = load_model(name, "numpy")
+    for key, value in zip(m.layout.param_names, m.default_params, strict=True):
+        p = checked_params(m, {key: float(value)}, "cli", "parameters")
+        np.testing.assert_array_equal(p, m.default_params)

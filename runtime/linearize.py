@@ -36,6 +36,7 @@ No output depends on the input, so ``D = 0``.
 
 from __future__ import annotations
 
+import functools
 import os
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -181,7 +182,13 @@ class Linearization:
         """The modes of ``A`` with the rotor inputs' PBH test (:func:`slungload.modes.analyse`).
 
         Needs the full minimal state (the model's ``state_names``) and rotor inputs in ``B``.
+        Computed once per linearization (2.3 s for three_quad_k4_elastic's 132 states), which
+        ``describe`` and the files then share.
         """
+        return list(self._modes)
+
+    @functools.cached_property
+    def _modes(self) -> tuple[_modes.Mode, ...]:
         cols = _modes.rotor_columns(self.input_names)
         # analyse wants configuration coordinates, then their rates in the same order; the
         # minimal state holds an elastic model's stretches and stretch rates at its end.
@@ -191,8 +198,8 @@ class Linearization:
         half = n_rigid // 2
         order = (list(range(half)) + list(range(n_rigid, n_rigid + ns))
                  + list(range(half, n_rigid)) + list(range(n_rigid + ns, len(names))))
-        return _modes.analyse(self.A[np.ix_(order, order)], self.B[order][:, cols],
-                              [names[i] for i in order])
+        return tuple(_modes.analyse(self.A[np.ix_(order, order)], self.B[order][:, cols],
+                                    [names[i] for i in order]))
 
     def describe(self) -> list[str]:
         """The mode summary in words (:func:`slungload.modes.describe`), a few lines."""

@@ -12,7 +12,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from slungload.state import attach_vector
-from slungload.tension import cable_chains
+from slungload.tension import COMPRESSION_N, cable_chains
 
 if TYPE_CHECKING:
     from slungload.flight import FlightResult
@@ -23,28 +23,17 @@ __all__ = ["definitions", "hangers"]
 def hangers(result: FlightResult) -> list[tuple[str, list[str], str]]:
     """How each quadrotor holds the load: ``(quadrotor, cable bodies top first, attach point)``.
 
-    Read from the model's joints: the path from each quadrotor down the tree to the load, and
-    the load attach point it ends at (a quadrotor hanging from another has no point of its
-    own: its path ends at the other's).
+    The path from each quadrotor up the model's tree to the load (its root), and the load
+    attach point it ends at (a quadrotor hanging from another passes through it).
     """
-    spec, root = result.model.spec, result.model.layout.root
-    links: dict[str, list[tuple[str, str, str]]] = {}
-    for j in spec["joint"]:
-        (b1, p1), (b2, p2) = (e.split(".", 1) for e in j["between"])
-        links.setdefault(b1, []).append((b2, p1, p2))
-        links.setdefault(b2, []).append((b1, p2, p1))
+    L = result.model.layout
     out = []
     for q in result.quads:
-        seen, stack = {q.name}, [(q.name, [], "")]
-        while stack:
-            body, path, point = stack.pop()
-            if body == root:
-                out.append((q.name, path[:-1], point))
-                break
-            for other, _, there in links.get(body, []):
-                if other not in seen:
-                    seen.add(other)
-                    stack.append((other, path + [other], there))
+        path, edge = [], L.parent_edge(q.name)
+        while edge is not None and edge.parent != L.root:
+            path.append(edge.parent)
+            edge = L.parent_edge(edge.parent)
+        out.append((q.name, path, edge.parent_point if edge is not None else ""))
     return out
 
 
@@ -93,8 +82,9 @@ def definitions(result: FlightResult) -> str:
   **heading** = yaw psi. **Cable tilt**: angle between a cable and the vertical.
   {_load_freedom(result)}
 - **Cable tension**: the axial force at each end of each cable body, from the model's joint
-  forces projected on the cable's axis; positive when the cable pulls. Below -1e-3 N (1 % of a
-  default cable's weight; the numerical noise is about 1e-12 N) the cable is in compression.
+  forces projected on the cable's axis; positive when the cable pulls. Below -{COMPRESSION_N:g} N
+  (1 % of a default cable's weight; the numerical noise is about 1e-12 N) the cable is in
+  compression.
   A cable of several links is tilted along the line from its top to its bottom.
 - **Saturation**: a rotor is saturated at a control step when the thrust the controller asks
   of it is outside the thrusts its speed limits allow; the applied thrust is then clipped.

@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from slungload.rotation import quat_to_dcm
+from slungload.state import attach_vector
 
 if TYPE_CHECKING:
     from slungload.flight import FlightResult
@@ -37,7 +38,6 @@ def frame_geometry(result: FlightResult) -> dict[str, np.ndarray]:
     """
     cols, L = result.columns, result.model.layout
     spec = {b["name"]: b for b in result.model.spec["body"]}
-    pnames = {n: i for i, n in enumerate(L.param_names)}
     enu = np.array([[0.0, 1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, -1.0]])  # NED -> ENU
 
     def place(body: str, local: np.ndarray) -> np.ndarray:
@@ -51,8 +51,8 @@ def frame_geometry(result: FlightResult) -> dict[str, np.ndarray]:
         geo[q.name] = place(q.name, np.array([[d, 0, 0], [-d, 0, 0], [0, d, 0], [0, -d, 0]]))
     for b in L.bodies:
         if L.kinds[b] == "cable":
-            half = result.params[pnames[f"{b}.length"]] / 2
-            geo[b] = place(b, np.array([[0, 0, -half], [0, 0, half]]))
+            geo[b] = place(b, np.array([attach_vector(result.model, result.params, b, end)
+                                        for end in ("top", "bottom")]))
     root = L.root
     radius = float(spec.get(root, {}).get("radius", 0.5))
     a = np.linspace(0, 2 * np.pi, 25)

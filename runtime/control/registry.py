@@ -12,8 +12,9 @@ import re
 from collections.abc import Callable
 from typing import Any
 
-BUILTIN = ("lqt", "lqr", "tvlqr")
-"""The paper's per-quadrotor LQT, the full-formation LQR and the time-varying LQR along a plan."""
+BUILTIN = ("lqt", "lqr", "tvlqr", "nmpc")
+"""The paper's per-quadrotor LQT, the full-formation LQR, the time-varying LQR along a plan and
+the real-time NMPC (:mod:`slungload.nmpc`)."""
 
 CONTROLLERS: dict[str, Callable[[dict[str, Any]], Any]] = {}
 """Controller name to its factory, ``factory(setup) -> Controller`` (see flight.setup)."""

@@ -37,6 +37,9 @@ from slungload.disturbances import Aero
 from slungload.flight.result import QuadSetup
 from slungload.hover import hover_share
 from slungload.model import Model, load_model
+from slungload.nmpc import controller as nmpc_controller
+from slungload.nmpc.settings import NMPCSettings
+from slungload.params import checked_params
 from slungload.rotation import quat_to_euler
 from slungload.scenarios.flight import FlightScenario
 from slungload.stable_step import check_plant_step
@@ -141,9 +144,19 @@ def _tvlqr(setup: dict[str, Any]) -> Controller:
     return TVLQRController(design, model.layout, setup["slots"])
 
 
+def _nmpc(setup: dict[str, Any]) -> Controller:
+    s, plant = setup["scenario"], setup["model"]
+    settings = s.nmpc or NMPCSettings()
+    name = settings.model or s.topology
+    model = plant if name == plant.name else load_model(name, plant.backend)
+    params = checked_params(model, settings.parameters, s.source, "nmpc.parameters")
+    return nmpc_controller.from_setup(setup, settings, model, params)
+
+
 register_controller("lqt", _lqt)
 register_controller("lqr", _lqr)
 register_controller("tvlqr", _tvlqr)
+register_controller("nmpc", _nmpc)
 CONTROLLERS = _REGISTRY
 """The registry itself (:mod:`slungload.control.registry`); add to it with
 :func:`~slungload.control.registry.register_controller`."""

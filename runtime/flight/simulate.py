@@ -110,6 +110,9 @@ def _result(setup: FlightSetup, rows: np.ndarray, states: np.ndarray, peaks: Pea
     result.summary = metrics.summary(result, log, wall=wall, setup=setup_time,
                                      trim_residual=setup.trim_residual, backend=m.backend)
     result.summary["loop"] = loop
+    report = getattr(law.controller, "summary", None)
+    if callable(report):  # a controller's own account (the NMPC's solve times)
+        result.summary[law.controller.name] = report()
     if s.plan is not None:
         from slungload.flight.plan_tracking import tracking_summary
 

@@ -93,8 +93,11 @@ def _prune(target: Path, name: str) -> None:
                 q.unlink()  # a process that has it loaded keeps its mapping
 
 
-def build(sources: list[Path], name: str) -> Path:
+def build(sources: list[Path], name: str, flags: tuple[str, ...] = ()) -> Path:
     """Compile ``sources`` into ``<cache>/<name>-<hash>.so`` unless a verified copy is there.
+
+    ``flags`` are extra compiler flags (``-fopenmp`` for code with parallel loops); they are
+    part of the library's hash.
 
     The library is written under a temporary name and renamed, so a failed or concurrent
     build never leaves a broken library in the cache.
@@ -115,7 +118,7 @@ def build(sources: list[Path], name: str) -> Path:
     digest = hashlib.sha256()
     for src in sources:
         digest.update(src.name.encode() + b"\0" + src.read_bytes())
-    digest.update(" ".join(CFLAGS).encode())
+    digest.update(" ".join([*CFLAGS, *flags]).encode())
     target = cache_dir() / f"{name}-{digest.hexdigest()[:16]}.so"
     if verified(target):
         with contextlib.suppress(OSError):
@@ -130,7 +133,8 @@ def build(sources: list[Path], name: str) -> Path:
                                f"({exc.strerror or exc})") from None
     stage(f"compiling {name} (first use only; cached in {target.parent})")
     try:
-        cmd = [cc, *CFLAGS, "-I", str(sources[0].parent), *map(str, sources), "-o", tmp, "-lm"]
+        cmd = [cc, *CFLAGS, *flags, "-I", str(sources[0].parent), *map(str, sources), "-o", tmp,
+               "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             said = (proc.stderr + proc.stdout).strip()[-4000:]

@@ -64,15 +64,16 @@ class ModelFunctions:
                    serial["kinematics"])
 
 
-def compile_functions(functions: list[Any], name: str,
-                      sparsity: tuple[str, ...] = ()) -> dict[str, Any] | None:
+def compile_functions(functions: list[Any], name: str, sparsity: tuple[str, ...] = (),
+                      flags: tuple[str, ...] = ()) -> dict[str, Any] | None:
     """Generate C for CasADi ``functions``, compile it into the compile cache, load externals.
 
     The library is cached by the hash of its source (:func:`slungload.model.cbuild.build`), so
     a topology and a number of RK4 steps compile once.  ``None`` without a C compiler (the
     functions then run in CasADi's virtual machine, about 20 times slower).  The functions
     named in ``sparsity`` also carry their Jacobian's sparsity into the C, so that CasADi's
-    AD through the loaded function keeps the structural zeros.
+    AD through the loaded function keeps the structural zeros.  ``flags`` go to the
+    compiler (``-fopenmp`` for mapped functions with OpenMP parallelization).
     """
     if cbuild.compiler() is None:
         return None
@@ -83,7 +84,7 @@ def compile_functions(functions: list[Any], name: str,
             cg.add(f, f.name() in sparsity)
         cg.generate(tmp + "/")
         try:
-            lib = cbuild.build([source], name)
+            lib = cbuild.build([source], name, flags)
         except (FileNotFoundError, cbuild.CacheUnavailableError):
             return None
     return {f.name(): ca.external(f.name(), str(lib)) for f in functions}
@@ -114,29 +115,12 @@ class Interval:
         L = model.layout
         self.nx, self.nf = L.nx, self.B.shape[1]
         self.quat_slots = tuple(L.quaternion_slots)
-        sym = [self._step_function(), self._jacobian_function()]
+        sym = [step_function(model, functions, self.substeps),
+               jacobian_function(model, functions, self.substeps)]
         compiled = compile_functions(sym, f"plan_{model.name}_rk{self.substeps}")
         self.compiled = compiled is not None
         self._raw_step, self._raw_jac = (sym if compiled is None else
                                          [compiled[f.name()] for f in sym])
-
-    def _normalise(self, x: Any) -> tuple[Any, Any]:
-        """Quaternions renormalised, and the Jacobian of that map (block-diagonal)."""
-        parts, blocks = [], []
-        k = 0
-        slots = set(self.quat_slots)
-        while k < self.nx:
-            if k in slots:
-                q = x[k:k + 4]
-                n = ca.norm_2(q)
-                parts.append(q / n)
-                blocks.append((ca.MX.eye(4) - ca.mtimes(q, q.T) / n ** 2) / n)
-                k += 4
-            else:
-                parts.append(x[k])
-                blocks.append(ca.MX.eye(1))
-                k += 1
-        return ca.vertcat(*parts), ca.diagcat(*blocks)
 
     @cached_property
     def jacobian(self) -> Any:
@@ -164,69 +148,141 @@ class Interval:
                             "enable_forward": False, "enable_reverse": False,
                             "enable_fd": False})
 
-    def _step_function(self) -> Any:
-        """``step(x, f, p, h) -> x+`` on the serialized model functions (for C)."""
-        x, f = ca.MX.sym("x", self.nx), ca.MX.sym("f", self.nf)
-        p, h = ca.MX.sym("p", self.model.layout.np), ca.MX.sym("h")
-        u = ca.mtimes(ca.DM(self.B), f)
-        xs = x
-        for _ in range(self.substeps):
-            dt = h / self.substeps
-            k1 = self.fn.rhs(xs, u, p)
-            k2 = self.fn.rhs(xs + dt / 2 * k1, u, p)
-            k3 = self.fn.rhs(xs + dt / 2 * k2, u, p)
-            k4 = self.fn.rhs(xs + dt * k3, u, p)
-            xs = xs + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        return ca.Function(f"plan_{self.model.name}_step", [x, f, p, h],
-                           [self._normalise(xs)[0]], ["x", "f", "p", "h"], ["xplus"])
 
-    def _jacobian_function(self) -> Any:
-        """``jac(x, f, p, h) -> (dx+/dx, dx+/df, dx+/dh)`` by the RK4 chain rule.
 
-        Every stage's ``[df/dx, df/du B]`` is one call of ``jvp`` mapped over the ``nx + nf``
-        unit directions (generated C); the chain rule then multiplies dense blocks.
-        """
-        nx, nf = self.nx, self.nf
-        x, f = ca.MX.sym("x", nx), ca.MX.sym("f", nf)
-        p, h = ca.MX.sym("p", self.model.layout.np), ca.MX.sym("h")
-        u = ca.mtimes(ca.DM(self.B), f)
-        nd = nx + nf
-        seeds_x = ca.DM(np.eye(nx, nd))
-        seeds_u = ca.DM(self.B @ np.eye(nf, nd, nx))
-        jmap = self.fn.jvp.map(nd)
+def _normalise(model: Model, x: Any) -> tuple[Any, Any]:
+    """Quaternions renormalised, and the Jacobian of that map (block-diagonal)."""
+    parts, blocks = [], []
+    k, nx = 0, model.layout.nx
+    slots = set(model.layout.quaternion_slots)
+    while k < nx:
+        if k in slots:
+            q = x[k:k + 4]
+            n = ca.norm_2(q)
+            parts.append(q / n)
+            blocks.append((ca.MX.eye(4) - ca.mtimes(q, q.T) / n ** 2) / n)
+            k += 4
+        else:
+            parts.append(x[k])
+            blocks.append(ca.MX.eye(1))
+            k += 1
+    return ca.vertcat(*parts), ca.diagcat(*blocks)
 
-        def stage(xs: Any) -> tuple[Any, Any, Any]:
-            """Rhs at a stage point, with its Jacobians in x and in the rotor thrusts."""
-            J = jmap(ca.repmat(xs, 1, nd), ca.repmat(u, 1, nd), ca.repmat(p, 1, nd),
-                     seeds_x, seeds_u)
-            return self.fn.rhs(xs, u, p), J[:, :nx], J[:, nx:]
 
-        xs = x
-        S = ca.horzcat(ca.MX.eye(nx), ca.MX(nx, nf))  # d xs / d(x0, f)
-        Sh = ca.MX(nx, 1)  # d xs / d h
-        n = self.substeps
-        for _ in range(n):
-            dt = h / n
-            k1, A1, G1 = stage(xs)
-            d1 = ca.mtimes(A1, S) + ca.horzcat(ca.MX(nx, nx), G1)
-            d1h = ca.mtimes(A1, Sh)
-            x2 = xs + dt / 2 * k1
-            k2, A2, G2 = stage(x2)
-            d2 = ca.mtimes(A2, S + dt / 2 * d1) + ca.horzcat(ca.MX(nx, nx), G2)
-            d2h = ca.mtimes(A2, Sh + k1 / (2 * n) + dt / 2 * d1h)
-            x3 = xs + dt / 2 * k2
-            k3, A3, G3 = stage(x3)
-            d3 = ca.mtimes(A3, S + dt / 2 * d2) + ca.horzcat(ca.MX(nx, nx), G3)
-            d3h = ca.mtimes(A3, Sh + k2 / (2 * n) + dt / 2 * d2h)
-            x4 = xs + dt * k3
-            k4, A4, G4 = stage(x4)
-            d4 = ca.mtimes(A4, S + dt * d3) + ca.horzcat(ca.MX(nx, nx), G4)
-            d4h = ca.mtimes(A4, Sh + k3 / n + dt * d3h)
-            incr = (k1 + 2 * k2 + 2 * k3 + k4) / 6
-            S = S + dt * (d1 + 2 * d2 + 2 * d3 + d4) / 6
-            Sh = Sh + incr / n + dt * (d1h + 2 * d2h + 2 * d3h + d4h) / 6
-            xs = xs + dt * incr
-        _, N = self._normalise(xs)
-        S, Sh = ca.mtimes(N, S), ca.mtimes(N, Sh)
-        return ca.Function(f"plan_{self.model.name}_step_jac", [x, f, p, h],
-                           [S[:, :nx], S[:, nx:], Sh], ["x", "f", "p", "h"], ["dx", "df", "dh"])
+def _symbols(model: Model, fns: ModelFunctions) -> tuple[Any, ...]:
+    """``x, f, p, h`` symbols of an interval and the model input ``u = B f``."""
+    L = model.layout
+    B = rotor_map(model)
+    x, f = ca.MX.sym("x", L.nx), ca.MX.sym("f", B.shape[1])
+    p, h = ca.MX.sym("p", L.np), ca.MX.sym("h")
+    return x, f, p, h, ca.mtimes(ca.DM(B), f), B
+
+
+def _rk4(fns: ModelFunctions, x: Any, u: Any, p: Any, h: Any, substeps: int) -> Any:
+    """``substeps`` RK4 steps over ``h`` with ``u`` held (quaternions not yet renormalised)."""
+    xs = x
+    for _ in range(substeps):
+        dt = h / substeps
+        k1 = fns.rhs(xs, u, p)
+        k2 = fns.rhs(xs + dt / 2 * k1, u, p)
+        k3 = fns.rhs(xs + dt / 2 * k2, u, p)
+        k4 = fns.rhs(xs + dt * k3, u, p)
+        xs = xs + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+    return xs
+
+
+def step_function(model: Model, fns: ModelFunctions, substeps: int) -> Any:
+    """``step(x, f, p, h) -> x+`` on the serialized model functions (for C)."""
+    x, f, p, h, u, _ = _symbols(model, fns)
+    xs = _rk4(fns, x, u, p, h, substeps)
+    return ca.Function(f"plan_{model.name}_step", [x, f, p, h], [_normalise(model, xs)[0]],
+                       ["x", "f", "p", "h"], ["xplus"])
+
+
+def _stage_jacobian(model: Model, fns: ModelFunctions, u: Any, p: Any, B: np.ndarray
+                    ) -> Any:
+    """``stage(xs) -> (rhs, df/dx, df/df_rotor)``: one mapped ``jvp`` over the unit directions."""
+    nx, nf = model.layout.nx, B.shape[1]
+    nd = nx + nf
+    seeds_x = ca.DM(np.eye(nx, nd))
+    seeds_u = ca.DM(B @ np.eye(nf, nd, nx))
+    jmap = fns.jvp.map(nd)
+
+    def stage(xs: Any) -> tuple[Any, Any, Any]:
+        J = jmap(ca.repmat(xs, 1, nd), ca.repmat(u, 1, nd), ca.repmat(p, 1, nd),
+                 seeds_x, seeds_u)
+        return fns.rhs(xs, u, p), J[:, :nx], J[:, nx:]
+
+    return stage
+
+
+def jacobian_function(model: Model, fns: ModelFunctions, substeps: int) -> Any:
+    """``jac(x, f, p, h) -> (dx+/dx, dx+/df, dx+/dh)`` by the RK4 chain rule.
+
+    Every stage's ``[df/dx, df/du B]`` is one call of ``jvp`` mapped over the ``nx + nf``
+    unit directions (generated C); the chain rule then multiplies dense blocks.
+    """
+    x, f, p, h, u, B = _symbols(model, fns)
+    nx, nf = model.layout.nx, B.shape[1]
+    stage = _stage_jacobian(model, fns, u, p, B)
+    xs = x
+    S = ca.horzcat(ca.MX.eye(nx), ca.MX(nx, nf))  # d xs / d(x0, f)
+    Sh = ca.MX(nx, 1)  # d xs / d h
+    n = substeps
+    for _ in range(n):
+        dt = h / n
+        k1, A1, G1 = stage(xs)
+        d1 = ca.mtimes(A1, S) + ca.horzcat(ca.MX(nx, nx), G1)
+        d1h = ca.mtimes(A1, Sh)
+        x2 = xs + dt / 2 * k1
+        k2, A2, G2 = stage(x2)
+        d2 = ca.mtimes(A2, S + dt / 2 * d1) + ca.horzcat(ca.MX(nx, nx), G2)
+        d2h = ca.mtimes(A2, Sh + k1 / (2 * n) + dt / 2 * d1h)
+        x3 = xs + dt / 2 * k2
+        k3, A3, G3 = stage(x3)
+        d3 = ca.mtimes(A3, S + dt / 2 * d2) + ca.horzcat(ca.MX(nx, nx), G3)
+        d3h = ca.mtimes(A3, Sh + k2 / (2 * n) + dt / 2 * d2h)
+        x4 = xs + dt * k3
+        k4, A4, G4 = stage(x4)
+        d4 = ca.mtimes(A4, S + dt * d3) + ca.horzcat(ca.MX(nx, nx), G4)
+        d4h = ca.mtimes(A4, Sh + k3 / n + dt * d3h)
+        incr = (k1 + 2 * k2 + 2 * k3 + k4) / 6
+        S = S + dt * (d1 + 2 * d2 + 2 * d3 + d4) / 6
+        Sh = Sh + incr / n + dt * (d1h + 2 * d2h + 2 * d3h + d4h) / 6
+        xs = xs + dt * incr
+    _, N = _normalise(model, xs)
+    S, Sh = ca.mtimes(N, S), ca.mtimes(N, Sh)
+    return ca.Function(f"plan_{model.name}_step_jac", [x, f, p, h],
+                       [S[:, :nx], S[:, nx:], Sh], ["x", "f", "p", "h"], ["dx", "df", "dh"])
+
+
+def frozen_step_function(model: Model, fns: ModelFunctions, substeps: int) -> Any:
+    """``step(x, f, p, h) -> (x+, A, B)``: the exact step, and RK4 of its linearisation.
+
+    The dynamics are linearised once, at ``(x, f)``.
+    With ``J = df/dx`` and ``G = df/df_rotor`` at the interval's start, one RK4 step of
+    ``dz' = J dz + G df`` is ``M = I + dt J + (dt J)^2 / 2 + (dt J)^3 / 6 + (dt J)^4 / 24``
+    and ``N = dt (I + dt J / 2 + (dt J)^2 / 6 + (dt J)^3 / 24) G``; ``substeps`` of them
+    compose.  One stage Jacobian instead of four per RK4 step (:func:`jacobian_function`): a
+    quarter of the cost, for sensitivities that are exact at an equilibrium (where every
+    stage sees the same Jacobian) and first-order accurate along a moving trajectory.  The
+    step itself (:func:`step_function`) stays exact, so a converged solution is still a
+    trajectory of the model; the real-time iteration takes one step per period anyway.
+    """
+    x, f, p, h, u, B = _symbols(model, fns)
+    nx = model.layout.nx
+    _, J, G = _stage_jacobian(model, fns, u, p, B)(x)
+    dt = h / substeps
+    I = ca.MX.eye(nx)
+    Jd = dt * J
+    J2 = ca.mtimes(Jd, Jd)
+    J3 = ca.mtimes(J2, Jd)
+    M = I + Jd + J2 / 2 + J3 / 6 + ca.mtimes(J3, Jd) / 24
+    Nf = dt * ca.mtimes(I + Jd / 2 + J2 / 6 + J3 / 24, G)
+    A, Bf = M, Nf
+    for _ in range(substeps - 1):
+        A, Bf = ca.mtimes(M, A), ca.mtimes(M, Bf) + Nf
+    xplus, Nq = _normalise(model, _rk4(fns, x, u, p, h, substeps))
+    return ca.Function(f"nmpc_{model.name}_frozen_step", [x, f, p, h],
+                       [xplus, ca.mtimes(Nq, A), ca.mtimes(Nq, Bf)], ["x", "f", "p", "h"],
+                       ["xplus", "dx", "df"])

@@ -54,11 +54,18 @@ class PathConstraints:
         The same constraints as margins in natural units (``UNITS``).
     labels : list of (str, str)
         Family and a readable name of every value (``tension``, ``cable1 top``).
+    symbolic : casadi.Function
+        ``g(x, f, p, c)`` on ``SX``, the task's numbers ``c`` an input (for other generated
+        code: the NMPC's stages).
+    constants : numpy.ndarray
+        The task's numbers ``c``.
     """
 
     function: Any
     margins: Any
     labels: list[tuple[str, str]]
+    symbolic: Any = None
+    constants: np.ndarray | None = None
 
     def rows(self, family: str) -> np.ndarray:
         """Indices of one family's values."""
@@ -183,7 +190,10 @@ def build(model: Model, fns: ModelFunctions, task: PlanTask,
     return PathConstraints(function,
                            ca.Function("plan_margins", [x, f, p], [m], ["x", "f", "p"],
                                        ["margin"]),
-                           labels)
+                           labels,
+                           ca.Function("plan_path_c", [x, f, p, c_syms], [g],
+                                       ["x", "f", "p", "c"], ["g"]),
+                           c_vals)
 
 
 def _in_c(name: str, x: Any, f: Any, p: Any, c: Any, g: Any, c_vals: np.ndarray) -> Any:

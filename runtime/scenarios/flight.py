@@ -108,6 +108,7 @@ from typing import Any
 from slungload.control.registry import controller_names
 from slungload.derive import validation as val
 from slungload.derive.errors import UserError
+from slungload.nmpc import settings as nmpc_settings
 from slungload.scenarios.environment import TABLES, flown, parse_environment
 from slungload.scenarios.flight_tables import (
     _PLAN,
@@ -144,7 +145,8 @@ __all__ = ["MAX_CONTROL_STEPS", "MAX_PLANT_STEPS", "MAX_POSITION", "MAX_ROWS",
 SCENARIO_DIR = Path(__file__).resolve().parent
 
 _TOP = {*TABLES, "name", "description", "topology", "controller", "paper", "compare", "simulation",
-        "initial", "parameters", "leader", "guidance", "follower", "rotors", "lqt", "plan"}
+        "initial", "parameters", "leader", "guidance", "follower", "rotors", "lqt", "plan",
+        "nmpc"}
 _SIMULATION = {"duration", "control_rate", "plant_dt", "output_rate", "stop_on_compression"}
 _INITIAL = {"load_position"}
 _LEADER = {"points"}
@@ -353,6 +355,8 @@ def validate(raw: Mapping[str, Any], source: str, default_name: str = "scenario"
     rotor_table = _table(raw, "rotors", _ROTORS, source)
     rotors = _rotors(rotor_table, source)
     lqt = _lqt(_table(raw, "lqt", _LQT, source), source)
+    nmpc = (nmpc_settings.parse(raw.get("nmpc"), source)
+            if "nmpc" in raw or "nmpc" in (controller, *compare) else None)
 
     scenario = FlightScenario(
         name=name, description=description, source=source, topology=topology,
@@ -361,7 +365,8 @@ def validate(raw: Mapping[str, Any], source: str, default_name: str = "scenario"
         parameters=parameters, leader=leader, guidance=guidance, offset_frame=offset_frame,
         followers=followers, rotors=rotors, lqt=lqt, compare=compare,
         environment=flown(parse_environment(raw, source), leader, duration, control_rate),
-        stop_on_compression=stop, rotors_from_model="max_rpm" not in rotor_table, plan=plan)
+        stop_on_compression=stop, rotors_from_model="max_rpm" not in rotor_table, plan=plan,
+        nmpc=nmpc)
     _check_against_model(scenario)
     return scenario
 

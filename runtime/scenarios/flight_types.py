@@ -185,6 +185,9 @@ class FlightScenario:
         loaded quadrotor at level hover.
     plan : PlanSpec or None
         The plan a ``tvlqr`` flight tracks; it sets the initial state and the duration.
+    nmpc : NMPCSettings or None
+        The ``[nmpc]`` table (:mod:`slungload.nmpc.settings`); set when the flight or a
+        comparison flies ``nmpc``.
 
     """
 
@@ -211,6 +214,7 @@ class FlightScenario:
     stop_on_compression: bool = False
     rotors_from_model: bool = False
     plan: PlanSpec | None = None
+    nmpc: Any = None
 
     @property
     def substeps(self) -> int:

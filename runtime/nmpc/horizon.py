@@ -1,0 +1,160 @@
+"""The NMPC's stage and terminal functions, built once over CasADi and compiled to C.
+
+A *stage* is one shooting interval at its linearisation point ``(x, f)``: the exact RK4 step
+``x+`` and its sensitivities ``A, B`` (:func:`~slungload.planning.dynamics.
+frozen_step_function`), the path constraints ``g >= 0`` with their Jacobians (the planner's
+families, :mod:`slungload.planning.families`), and the Gauss-Newton cost block ``H = 2 J^T J``,
+``q = 2 J^T r`` of the residual
+
+    r = [Lq z(x; x_ref), Lr (u(f) - u_ref)]
+
+with ``z`` the minimal-coordinate error of the time-varying LQR
+(:func:`slungload.control.tvlqr_law.minimal_error`) and ``u(f)`` the thrust and body torques of
+every quadrotor.  The terminal function gives the same for ``Lp z(x_N; x_ref)``.  Weights,
+constraint numbers and parameters are inputs, so one compiled library serves every flight of a
+model, node count and RK4 substep count.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+from typing import Any
+
+import casadi as ca
+import numpy as np
+
+from slungload.control.formation_lqr import rotor_inputs
+from slungload.control.ops import casadi_ops
+from slungload.control.tvlqr_law import minimal_error
+from slungload.model.core import Model
+from slungload.planning import families as fam
+from slungload.planning.dynamics import (
+    ModelFunctions,
+    compile_functions,
+    frozen_step_function,
+    rotor_map,
+)
+from slungload.planning.task import PlanTask
+
+CONSTRAINED = ("tension", "separation")
+"""The path families an NMPC flight constrains (rotor limits are bounds on the inputs)."""
+
+
+@dataclass(frozen=True)
+class Horizon:
+    """The compiled functions of one NMPC model and grid.
+
+    Attributes
+    ----------
+    stages : casadi.Function
+        ``(X, F, Xref, Uref, p, h, c, Lq, Lr) -> (Xplus, A, B, g, Gx, Gf, H, q)`` over ``N``
+        stages side by side (``X`` is ``nx x N``, ``A`` is ``nx x (nx N)``, ...).
+    terminal : casadi.Function
+        ``(x, xref, Lp) -> (H, q)`` of the terminal cost.
+    labels : list of (str, str)
+        Family and name of every constraint row of ``g``.
+    constants : numpy.ndarray
+        The constraint numbers ``c`` (tension_min, separation_min squared, ...).
+    nx, nf, nz, nr : int
+        State, rotor-thrust, minimal-error and residual sizes.
+    compiled : bool
+        Whether the functions run as generated C (else CasADi's virtual machine).
+    """
+
+    stages: Any
+    terminal: Any
+    labels: list[tuple[str, str]]
+    constants: np.ndarray
+    nx: int
+    nf: int
+    nz: int
+    nr: int
+    compiled: bool
+
+
+@contextlib.contextmanager
+def _quiet_stderr() -> Iterator[None]:
+    """Silence stderr for the block: CasADi writes through Python's ``sys.stderr``."""
+    with open(os.devnull, "w") as null, contextlib.redirect_stderr(null):
+        yield
+
+
+def path_task(model: Model, tension_min: float, separation_min: float) -> PlanTask:
+    """A plan task carrying only the constraint numbers the NMPC uses."""
+    return PlanTask(name="nmpc", description="", topology=model.name, source="nmpc",
+                    start=(0.0, 0.0, 0.0), start_heading=0.0, goal=(0.0, 0.0, 0.0),
+                    goal_heading=0.0, duration=1.0, duration_bounds=None,
+                    tension_min=tension_min, separation_min=separation_min, cable_points=2)
+
+
+def _error(model: Model, x: Any, xref: Any, spins: dict[str, np.ndarray]) -> Any:
+    """Minimal coordinates of ``x`` about ``xref`` as one SX column."""
+    ops = casadi_ops()
+    n = model.layout.nx
+    z = minimal_error(ops, model.layout, [x[i] for i in range(n)],
+                      [xref[i] for i in range(n)],
+                      {b: tuple(float(a) for a in axis) for b, axis in spins.items()})
+    return ca.vertcat(*z)
+
+
+def build(model: Model, nodes: int, substeps: int, spins: dict[str, np.ndarray],
+          tension_min: float, separation_min: float) -> Horizon:
+    """Build and compile the stage and terminal functions of ``model`` over ``nodes`` stages."""
+    L = model.layout
+    fns = ModelFunctions.of(model)
+    B = rotor_map(model)
+    rows = rotor_inputs(model)
+    nx, nf = L.nx, B.shape[1]
+    path = fam.build(model, fns, path_task(model, tension_min, separation_min),
+                     compiled=False)
+    keep = [i for i, (family, _) in enumerate(path.labels) if family in CONSTRAINED]
+    labels = [path.labels[i] for i in keep]
+    # SX pieces: the constraint rows and their Jacobians, the residuals and theirs.
+    xs, fs, ps = ca.SX.sym("x", nx), ca.SX.sym("f", nf), ca.SX.sym("p", L.np)
+    cs = ca.SX.sym("c", path.constants.shape[0])
+    g = path.symbolic(xs, fs, ps, cs)[keep]
+    xr, ur = ca.SX.sym("xref", nx), ca.SX.sym("uref", len(rows))
+    z = _error(model, xs, xr, spins)
+    nz = z.shape[0]
+    Lq, Lr = ca.SX.sym("Lq", nz, nz), ca.SX.sym("Lr", len(rows))
+    r = ca.vertcat(ca.mtimes(Lq, z), Lr * (ca.mtimes(ca.DM(B[rows]), fs) - ur))
+    w = ca.vertcat(xs, fs)
+    Jr = ca.jacobian(r, w)
+    local = ca.Function("nmpc_local", [xs, fs, xr, ur, ps, cs, Lq, Lr],
+                        [g, ca.jacobian(g, xs), ca.jacobian(g, fs),
+                         2 * ca.mtimes(Jr.T, Jr), 2 * ca.mtimes(Jr.T, r)])
+    Lp = ca.SX.sym("Lp", nz, nz)
+    rN = ca.mtimes(Lp, z)
+    JN = ca.jacobian(rN, xs)
+    terminal = ca.Function(f"nmpc_{model.name}_terminal", [xs, xr, Lp],
+                           [2 * ca.mtimes(JN.T, JN), 2 * ca.mtimes(JN.T, rN)],
+                           ["x", "xref", "Lp"], ["H", "q"])
+    # One stage in MX: the step and its sensitivities (generated model functions) beside the
+    # local SX blocks; mapped over the nodes.
+    step = frozen_step_function(model, fns, substeps)
+    x, f = ca.MX.sym("x", nx), ca.MX.sym("f", nf)
+    xrm, urm = ca.MX.sym("xref", nx), ca.MX.sym("uref", len(rows))
+    p, h = ca.MX.sym("p", L.np), ca.MX.sym("h")
+    c = ca.MX.sym("c", cs.shape[0])
+    Lqm, Lrm = ca.MX.sym("Lq", nz, nz), ca.MX.sym("Lr", len(rows))
+    xplus, A, Bf = step(x, f, p, h)
+    gk, Gx, Gf, H, q = local(x, f, xrm, urm, p, c, Lqm, Lrm)
+    stage = ca.Function("nmpc_stage", [x, f, xrm, urm, p, h, c, Lqm, Lrm],
+                        [xplus, A, Bf, gk, Gx, Gf, H, q])
+    name = f"nmpc_{model.name}_n{nodes}_rk{substeps}"
+    # The stages are independent: OpenMP spreads them over the cores (two here).  CasADi's
+    # own virtual machine has no OpenMP and says so on stderr; the generated C has it.
+    with _quiet_stderr():
+        mapped = stage.map(f"{name}_map", "openmp", nodes, [4, 5, 6, 7, 8], [])
+        args = mapped.mx_in()
+        stages = ca.Function(f"{name}_stages", args, mapped.call(args),
+                             ["X", "F", "Xref", "Uref", "p", "h", "c", "Lq", "Lr"],
+                             ["Xplus", "A", "B", "g", "Gx", "Gf", "H", "q"])
+    lib = compile_functions([stages, terminal], name, flags=("-fopenmp",))
+    if lib is not None:
+        stages, terminal = lib[stages.name()], lib[terminal.name()]
+    return Horizon(stages, terminal, labels, path.constants, nx, nf, nz, int(r.shape[0]),
+                   lib is not None)

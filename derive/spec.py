@@ -11,6 +11,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import re
 import tomllib
 from collections.abc import Mapping
@@ -21,6 +22,8 @@ from typing import Any
 
 from slungload.derive.errors import UserError
 from slungload.derive.table1 import DEFAULTS, STAR_ATTACH_RADIUS, G
+from slungload.derive.validation import BOM
+from slungload.derive.validation import input_file as _input_file
 from slungload.derive.validation import number as _number
 from slungload.derive.validation import shown as _short
 from slungload.derive.values import NAME_MAX, NAME_RE  # noqa: F401 - part of this module's API
@@ -210,7 +213,7 @@ def load_formation(name_or_path: str | Path, segments: int | None = None) -> For
     """
     text = str(name_or_path)
     suffixed = re.fullmatch(r"(\w+)_k(\d+)", text)
-    if segments is None and suffixed and not Path(text).exists() \
+    if segments is None and suffixed and not os.path.exists(text) \
             and text not in shipped_names():
         return load_formation(suffixed[1], int(suffixed[2]))
     if segments is not None:
@@ -232,7 +235,7 @@ def _load(text: str, segments: int | None) -> Formation:
             raise UserError(f"a star has 1 to {STAR_MAX} quadrotors, got {count!r}", text)
         return validate(star_spec(int(count)), text, segments)
     path = Path(text)
-    if not path.suffix and not path.exists():
+    if not path.suffix and not os.path.exists(path):
         if text not in shipped_names():
             raise UserError(
                 f"no such formation; shipped ones are {', '.join(shipped_names())} "
@@ -241,10 +244,9 @@ def _load(text: str, segments: int | None) -> Formation:
         source = text
     else:
         source = str(path)
-    if not path.is_file():
-        raise UserError("file not found", source)
+    _input_file(path, source)
     try:
-        text = path.read_bytes().decode("utf-8")
+        text = path.read_bytes().decode("utf-8").removeprefix(BOM)
     except UnicodeDecodeError as exc:
         raise UserError(f"not a UTF-8 text file (byte {exc.start} cannot be decoded); a "
                         "formation file is TOML text", source) from None

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import re
 import tomllib
 from collections.abc import Collection, Iterable, Mapping
@@ -17,11 +18,54 @@ from pathlib import Path
 from typing import Any
 
 from slungload.derive.errors import UserError
+from slungload.pathkind import check_name, kind
 
 _BARE = re.compile(r"[A-Za-z0-9_.-]+")
 
 __all__ = ["choice", "entry_of", "keys", "matrix_or_diagonal", "number", "quoted", "read_toml",
            "require", "shown", "string", "table", "vector"]
+
+
+BOM = "\ufeff"
+"""The UTF-8 byte order mark some editors put first; TOML files are read without it."""
+
+
+def input_file(path: str | Path, source: str | None = None) -> Path:
+    """Check that ``path`` is a file to read, without opening it (a FIFO cannot block).
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The file; a symbolic link is followed.
+    source : str, optional
+        How messages name it (default: ``str(path)``).
+
+    Returns
+    -------
+    pathlib.Path
+        ``path``.
+
+    Raises
+    ------
+    UserError
+        Saying what is there instead: nothing, a folder, a FIFO, a device, a dangling link, or
+        a name too long for the file system.
+
+    """
+    source = str(path) if source is None else source
+    path = Path(path)
+    check_name(path, source)
+    try:
+        what = kind(path)
+        if what is not None and what.startswith("a symbolic link") and os.path.exists(path):
+            what = kind(os.path.realpath(path))
+    except OSError as exc:
+        raise UserError(f"cannot look at the file ({exc.strerror or exc})", source) from None
+    if what is None:
+        raise UserError("file not found", source)
+    if what != "an existing file":
+        raise UserError(f"is {what}, not a regular file; give a TOML file", source)
+    return path
 
 
 def read_toml(path: str | Path, source: str | None = None) -> dict[str, Any]:
@@ -42,22 +86,18 @@ def read_toml(path: str | Path, source: str | None = None) -> dict[str, Any]:
     Raises
     ------
     UserError
-        When the file is missing, is not a regular file, cannot be read, is not UTF-8 text or
-        is not valid TOML.
+        When the file is missing, is not a regular file (:func:`input_file`), cannot be read,
+        is not UTF-8 text or is not valid TOML. A UTF-8 byte order mark first is skipped.
 
     """
     source = str(path) if source is None else source
-    path = Path(path)
-    if not path.exists():
-        raise UserError("file not found", source)
-    if not path.is_file():
-        raise UserError("not a regular file", source)
+    path = input_file(path, source)
     try:
         data = path.read_bytes()
     except OSError as exc:
         raise UserError(f"cannot read the file ({exc.strerror or exc})", source) from None
     try:
-        text = data.decode("utf-8")
+        text = data.decode("utf-8").removeprefix(BOM)
     except UnicodeDecodeError as exc:
         raise UserError(f"not a UTF-8 text file (bad byte at offset {exc.start})",
                         source) from None

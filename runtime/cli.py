@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
 import os
 import sys
@@ -43,6 +44,13 @@ def main(argv: list[str] | None = None) -> int:
         return int(args.run(args) or 0)
     except UserError as exc:
         print(f"slungload: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:
+        if exc.errno != errno.ENAMETOOLONG:
+            raise
+        # The checks name the option or file first; this is the net for any path they missed.
+        print(f"slungload: error: {exc.filename}: the name is too long for the file system "
+              "(File name too long)", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("slungload: interrupted", file=sys.stderr)

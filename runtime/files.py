@@ -7,6 +7,15 @@ Nothing already written is lost and no folder mixes two runs:
 - :func:`json_text` writes strict JSON: a non-finite float (NaN, infinity) becomes ``null``;
 - :func:`staged_output` prepares an output folder *before* the work (so a bad ``--out`` fails
   in a second, not after the simulation) and swaps the finished results in as a whole.
+
+Every command's ``--out`` follows one rule, checked before any work (:func:`check_output_folder`
+for folders, :func:`check_output_file` for files, :func:`check_folder` for folders that only
+receive files, such as a models folder): results never replace what slungload did not write.
+Refused, each with one line: ``""``, ``.``, ``..``, ``/``, the current folder or one above it;
+a symbolic link (never written through nor replaced: give the real path); a folder of other
+files; anything that is not a folder (for folders) or not a regular file (for files: devices,
+FIFOs, sockets); a name longer than the file system allows. A killed run's staging folder is
+removed by the next run beside it (:func:`remove_abandoned`).
 """
 
 from __future__ import annotations
@@ -18,6 +27,7 @@ import fnmatch
 import json
 import math
 import os
+import re
 import shutil
 import tempfile
 from collections.abc import Callable, Iterator
@@ -27,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from slungload.derive.errors import UserError
+from slungload.pathkind import abandoned, check_name, kind, owner
 
 MARKER = ".slungload-output"
 """Empty file that marks a folder as slungload results (so replacing it loses nothing else)."""
@@ -38,6 +49,7 @@ RESULT_PATTERNS = ("trajectory.csv", "summary.json", "report.md", "flight.gif", 
 results; any other file means it is the user's folder, which a run must not replace."""
 
 
+_STAGE = re.compile(r"\..*\.new-(?:(?P<owner>[A-Za-z0-9-]+\.\d+)-)?[a-z0-9_]{8}")
 def umask() -> int:
     """The process umask (read by setting and restoring it)."""
     mask = os.umask(0o022)
@@ -146,6 +158,62 @@ def _problem(exc: OSError) -> str:
     return exc.strerror or str(exc)
 
 
+def remove_abandoned(parent: str | os.PathLike) -> list[Path]:
+    """Delete the staging folders (``.OUT.new-*``, marked) that killed runs left in ``parent``."""
+    removed = []
+    with contextlib.suppress(OSError):
+        for p in Path(parent).iterdir():
+            m = _STAGE.fullmatch(p.name)
+            if m and not p.is_symlink() and (p / MARKER).is_file() and abandoned(p, m["owner"]):
+                shutil.rmtree(p, ignore_errors=True)
+                removed.append(p)
+    return removed
+
+
+def _what(path: Path, label: str) -> str | None:
+    check_name(path, label)
+    try:
+        return kind(path)
+    except OSError as exc:
+        raise UserError(f"cannot look at it ({_problem(exc)})", label) from None
+
+
+def _check_replaceable(path: Path, label: str, noun: str) -> str | None:
+    """The rules for a path that results replace as a whole; returns :func:`kind`."""
+    what = _what(path, label)
+    absolute, cwd = Path(os.path.abspath(path)), Path.cwd()
+    places = {absolute, Path(os.path.realpath(path))}
+    which = ("the root folder" if absolute == Path(absolute.anchor) else
+             "the current folder" if path.name in ("", ".") or places & {cwd, cwd.resolve()}
+             else "a folder above the current one" if path.name == ".." or any(
+                 p in cwd.parents or p in cwd.resolve().parents for p in places) else None)
+    if which:
+        raise UserError(f"is {which}, which results must not replace; give a new {noun}", label)
+    if what is not None and what.startswith("a symbolic link"):
+        raise UserError(f"is {what}; give the real path (a link is neither written through nor "
+                        "replaced)", label)
+    return what
+
+
+def check_folder(path: str | os.PathLike, source: str = "--models") -> Path:
+    """Check a folder that files are written into (created if missing, never replaced).
+
+    Raises
+    ------
+    UserError
+        When ``path`` is something other than a folder (a file, a FIFO, a dangling link), lies
+        under a file, or has a name the file system cannot hold.
+
+    """
+    path = Path(path)
+    label = f"{source} {path}"
+    what = _what(path, label)
+    if what is not None and what != "a folder" and not os.path.isdir(path):
+        raise UserError(f"is {what}; give a folder", label)
+    _check_ancestors(path, label)
+    return path
+
+
 def _check_ancestors(path: Path, label: str) -> None:
     """Refuse a path below an existing file (mkdir would only say "File exists")."""
     for parent in path.absolute().parents:
@@ -155,28 +223,67 @@ def _check_ancestors(path: Path, label: str) -> None:
             return
 
 
-def prepare_output(out: str | os.PathLike, source: str = "--out") -> Path:
-    """Check that ``out`` can receive results and create its staging folder beside it.
+def check_output_folder(out: str | os.PathLike, source: str = "--out",
+                        ours: Callable[[Path], bool] = _is_results_folder) -> Path:
+    """The rule for every command's ``--out`` folder, checked before any work.
+
+    Parameters
+    ----------
+    out : str or os.PathLike
+        The folder for the results.
+    source : str
+        How messages name it.
+    ours : callable
+        Whether an existing folder holds results slungload wrote (default: marked, empty, or
+        only the names of :data:`RESULT_PATTERNS`).
+
+    Returns
+    -------
+    pathlib.Path
+        ``out``.
 
     Raises
     ------
     UserError
-        When ``out`` is a file, lies under a file, sits in a folder that cannot be written, or
-        is a folder of other files (replacing it would delete them).
+        For ``""``, ``.``, ``..``, ``/`` or a folder above the current one, a symbolic link, a
+        file or anything else that is not a folder, a path under a file, a name too long, and
+        a folder of other files (results would replace or mix with them).
 
     """
     out = Path(out)
     label = f"{source} {out}"
-    if out.exists() and not out.is_dir():
-        raise UserError("is an existing file; give a folder for the results", label)
+    what = _check_replaceable(out, label, "folder name")
+    if what not in (None, "a folder"):
+        raise UserError(f"is {what}; give a folder for the results", label)
     _check_ancestors(out, label)
-    if out.is_dir() and not _is_results_folder(out):
+    try:
+        theirs = what is not None and not ours(out)
+    except OSError as exc:
+        raise UserError(f"cannot look inside ({_problem(exc)})", label) from None
+    if theirs:
         raise UserError("is a folder of other files; the results replace the folder as a whole, "
                         "so give a new or empty folder (or one slungload wrote)", label)
+    return out
+
+
+def prepare_output(out: str | os.PathLike, source: str = "--out") -> Path:
+    """Check ``out`` (:func:`check_output_folder`) and create its staging folder beside it.
+
+    Staging folders that killed runs left beside ``out`` are removed first.
+
+    Raises
+    ------
+    UserError
+        See :func:`check_output_folder`; also when the folder cannot be written.
+
+    """
+    out = check_output_folder(out, source)
+    label = f"{source} {out}"
     parent = out.absolute().parent
     try:
         parent.mkdir(parents=True, exist_ok=True)
-        stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.new-", dir=parent))
+        remove_abandoned(parent)
+        stage = Path(tempfile.mkdtemp(prefix=f".{out.name[:100]}.new-{owner()}-", dir=parent))
         os.chmod(stage, 0o777 & ~umask())
         (stage / MARKER).touch()
     except OSError as exc:
@@ -187,20 +294,28 @@ def prepare_output(out: str | os.PathLike, source: str = "--out") -> Path:
 def check_output_file(path: str | os.PathLike, source: str = "--out") -> Path:
     """Check, before any work, that the file ``path`` can be created or replaced.
 
+    Only a new path or an existing regular file is replaced; a symbolic link is refused (give
+    the file it points to), like a device, a FIFO or a socket.
+
     Raises
     ------
     UserError
-        When ``path`` is a folder, lies under a file, or its folder cannot be written.
+        When ``path`` is a folder, a link or anything but a regular file, lies under a file,
+        has a name too long, or its folder cannot be written.
 
     """
     path = Path(path)
     label = f"{source} {path}"
-    if path.is_dir():
+    what = _check_replaceable(path, label, "file name")
+    if what == "a folder":
         raise UserError("is a folder; give a file name", label)
+    if what not in (None, "an existing file"):
+        raise UserError(f"is {what}, not a regular file; give a new file name (or a regular "
+                        "file to replace)", label)
     _check_ancestors(path, label)
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, probe = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+        fd, probe = tempfile.mkstemp(prefix=f".{path.name[:100]}.", dir=path.parent)
         os.close(fd)
         os.unlink(probe)
     except OSError as exc:
@@ -229,7 +344,7 @@ def commit_output(stage: Path, out: str | os.PathLike) -> None:
     if _exchange(stage, out):  # now ``stage`` holds the old results
         shutil.rmtree(stage, ignore_errors=True)
         return
-    old = out.parent / f".{out.name}.old-{stage.name[-8:]}"
+    old = out.parent / f".{out.name[:100]}.old-{stage.name[-8:]}"
     os.rename(out, old)
     os.rename(stage, out)
     shutil.rmtree(old, ignore_errors=True)

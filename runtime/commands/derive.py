@@ -6,6 +6,8 @@ import argparse
 import sys
 from pathlib import Path
 
+from slungload.files import check_folder
+
 
 def add_parser(sub: argparse._SubParsersAction) -> None:
     """Register the ``derive`` sub-command."""
@@ -42,6 +44,9 @@ def run(args: argparse.Namespace) -> int:
     segments = getattr(args, "segments", None)
     if segments is not None and (args.check or args.all):
         raise UserError("--segments applies to named targets, not to --all or --check")
+    for option, folder in (("--out", args.out), ("--models", args.models)):
+        if folder is not None:  # written into (read, with --check): checked before deriving
+            check_folder(folder, option)
     if args.check:
         from slungload.feedback import stage
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import time
 from pathlib import Path
 from typing import Any
@@ -64,7 +65,7 @@ def _open_loop_path(name: str) -> str:
     from slungload.scenarios.flight import SCENARIO_DIR
 
     builtin = SCENARIO_DIR / f"{name}.toml"
-    if not Path(name).exists() and "/" not in name and builtin.is_file():
+    if not os.path.lexists(name) and "/" not in name and os.path.isfile(builtin):
         return str(builtin)
     return name
 

@@ -4,6 +4,10 @@ Each library ``<name>-<hash>.so`` has a sidecar ``<name>-<hash>.so.json`` with i
 SHA-256, written after the library is in place. A library whose sidecar is missing or does not
 match (a truncated or overwritten file would crash the process with a bus error when loaded)
 is rebuilt. Old libraries of a name are pruned (see :data:`KEEP` and :data:`PRUNE_AGE`).
+
+A compile writes ``.<lib>.<host>.<pid>.XXXXXXXX.so`` (and its ``.json``) and renames it into
+place; a compile that was killed leaves them behind, and the next build removes them once their
+pid is dead (:func:`slungload.pathkind.abandoned`; a concurrent compile's are never touched).
 """
 
 from __future__ import annotations
@@ -22,6 +26,7 @@ from pathlib import Path
 
 from slungload.derive.errors import UserError
 from slungload.feedback import stage
+from slungload.pathkind import abandoned, owner
 
 CFLAGS = ["-O2", "-fPIC", "-shared", "-std=c99", "-Wall", "-Wextra", "-Werror",
           "-Wno-unused-parameter", "-Wno-unused-function"]
@@ -30,6 +35,11 @@ KEEP = 3
 PRUNE_AGE = 7 * 24 * 3600.0
 """Seconds unused before a library beyond the newest :data:`KEEP` is deleted. Checkouts of
 different versions share the cache, so a library in recent use is never taken from under one."""
+
+
+_TEMPORARY = re.compile(r"\.[^/]+\.so\.(?:(?P<owner>[A-Za-z0-9-]+\.\d+)\.)?[a-z0-9_]{8}\.so"
+                        r"(?:\.json)?")
+"""Temporary names of a compile in progress (older versions did not put the owner in)."""
 
 
 class CacheUnavailableError(RuntimeError):
@@ -93,6 +103,19 @@ def _prune(target: Path, name: str) -> None:
                 q.unlink()  # a process that has it loaded keeps its mapping
 
 
+def remove_abandoned(folder: Path) -> list[Path]:
+    """Delete the temporaries that killed compiles left in the cache ``folder``."""
+    removed = []
+    with contextlib.suppress(OSError):
+        for p in folder.iterdir():
+            m = _TEMPORARY.fullmatch(p.name)
+            if m and abandoned(p, m["owner"]):
+                with contextlib.suppress(OSError):
+                    p.unlink()
+                    removed.append(p)
+    return removed
+
+
 def build(sources: list[Path], name: str) -> Path:
     """Compile ``sources`` into ``<cache>/<name>-<hash>.so`` unless a verified copy is there.
 
@@ -121,9 +144,11 @@ def build(sources: list[Path], name: str) -> Path:
         with contextlib.suppress(OSError):
             os.utime(_sidecar(target))  # marks it used, for pruning
         return target
+    remove_abandoned(target.parent)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.", suffix=".so", dir=target.parent)
+        fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.{owner()}.", suffix=".so",
+                                   dir=target.parent)
         os.close(fd)
     except OSError as exc:
         raise CacheUnavailableError(f"cannot write the compile cache {target.parent} "

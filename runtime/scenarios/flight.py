@@ -101,6 +101,7 @@ open-loop scenario files have ``[[input]]`` schedules instead (see :func:`is_fli
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -188,10 +189,10 @@ def _resolve(name_or_path: str) -> tuple[Path | None, str]:
     """The file behind a built-in name or a path, and the source label for messages."""
     text = str(name_or_path)
     path = Path(text)
-    if path.suffix == ".toml" or path.exists() or "/" in text:
+    if path.suffix == ".toml" or os.path.lexists(text) or "/" in text:
         return path, text
     builtin = SCENARIO_DIR / f"{text}.toml"
-    return (builtin if builtin.is_file() else None), text
+    return (builtin if os.path.isfile(builtin) else None), text
 
 
 def is_flight_scenario(name_or_path: str) -> bool:
@@ -211,7 +212,7 @@ def is_flight_scenario(name_or_path: str) -> bool:
 
     """
     path, _ = _resolve(name_or_path)
-    if path is None or not path.is_file():
+    if path is None or not os.path.isfile(path):
         return False
     return _is_flight_table(_read_quiet(path))
 
@@ -244,8 +245,6 @@ def load_scenario(name_or_path: str | Path) -> FlightScenario:
     if path is None:
         raise UserError("no such flight scenario; built-in ones are "
                         f"{', '.join(builtin_flight_scenarios())}, or give a .toml file", source)
-    if not path.is_file():
-        raise UserError("file not found", source)
     return validate(val.read_toml(path, source), source, default_name=path.stem,
                     folder=path.parent)
 

@@ -37,6 +37,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import sys
 import time
 from dataclasses import dataclass, field
@@ -98,7 +99,7 @@ class Scenario:
 def load_scenario(path: str | Path) -> Scenario:
     """Read and check an open-loop scenario file."""
     src = str(path)
-    if not Path(path).exists():
+    if not os.path.lexists(path):
         from slungload.scenarios.flight import builtin_flight_scenarios
 
         raise UserError("no such scenario file; built-in flights are "

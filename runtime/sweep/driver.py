@@ -14,6 +14,7 @@ from dataclasses import asdict
 from pathlib import Path
 from typing import Any
 
+from slungload import files
 from slungload.derive.errors import UserError
 from slungload.sweep import executors, run, table
 from slungload.sweep.samples import Sample, plan
@@ -115,8 +116,20 @@ def _manifest(spec: SweepSpec) -> dict[str, Any]:
     return d
 
 
+def is_sweep_folder(folder: Path) -> bool:
+    """Empty, or written by a sweep (marked, or holding a ``sweep.json`` of older versions)."""
+    return (folder / files.MARKER).is_file() or (folder / MANIFEST).is_file() \
+        or next(folder.iterdir(), None) is None
+
+
 def _claim(out_dir: Path, spec: SweepSpec) -> None:
-    """Write ``sweep.json``, or check that the folder's one is this sweep's."""
+    """Write ``sweep.json``, or check that the folder's one is this sweep's.
+
+    The folder follows every command's ``--out`` rule (:func:`slungload.files.check_output_folder`):
+    a folder of other files (a user's own ``report.md``, ``results.csv``, ``figures/``), ``.``,
+    ``..``, ``/``, a link or a file is refused before any run.
+    """
+    files.check_output_folder(out_dir, "--out", ours=is_sweep_folder)
     path = out_dir / MANIFEST
     if path.is_file():
         old = _read_manifest(out_dir)
@@ -125,6 +138,7 @@ def _claim(out_dir: Path, spec: SweepSpec) -> None:
                             f"{old.base}); give a new --out folder", spec.source)
     text = json.dumps(_manifest(spec), indent=1, default=list)
     table.write_atomic(path, text.encode())
+    (out_dir / files.MARKER).touch()
 
 
 def _read_manifest(out_dir: Path) -> SweepSpec:

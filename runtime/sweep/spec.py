@@ -45,12 +45,14 @@ import copy
 import hashlib
 import json
 import math
+import os
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from slungload.derive import validation as val
 from slungload.derive.errors import UserError
 from slungload.sweep import paths
 
@@ -208,22 +210,17 @@ def load_sweep(path: str | Path) -> SweepSpec:
     """
     source = str(path)
     path = Path(path)
-    if not path.is_file():
+    if not os.path.lexists(path):
         from slungload.scenarios.flight import SCENARIO_DIR
 
         shipped = SCENARIO_DIR / f"{source}.sweep.toml"
-        if "/" in source or not shipped.is_file():
+        if "/" in source or not os.path.isfile(shipped):
             names = sorted(p.name.removesuffix(".sweep.toml")
                            for p in SCENARIO_DIR.glob("*.sweep.toml"))
             raise UserError(f"sweep file not found (shipped sweeps: {', '.join(names)})",
                             source)
         path = shipped
-    try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
-    except UnicodeDecodeError:
-        raise UserError("not a UTF-8 text file", source) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"not valid TOML: {exc}", source) from None
+    raw = val.read_toml(path, source)
     default = path.name.removesuffix(".toml").removesuffix(".sweep")
     return parse_sweep(raw, source, path.parent, default)
 
@@ -273,13 +270,13 @@ def _read_base(base: str, folder: Path, source: str) -> tuple[Path, dict[str, An
     candidates = [folder / base, Path(base)]
     if not base.endswith(".toml"):
         candidates.append(SCENARIO_DIR / f"{base}.toml")
-    found = next((p for p in candidates if p.is_file()), None)
+    found = next((p for p in candidates if os.path.isfile(p)), None)
     if found is None:
         raise UserError(f"no such scenario {base!r}; built-in flights are "
                         f"{', '.join(builtin_flight_scenarios())}, or give a file relative to "
                         "the sweep file", source, "base")
     try:
-        return found, tomllib.loads(found.read_text(encoding="utf-8"))
+        return found, tomllib.loads(found.read_text(encoding="utf-8").removeprefix(val.BOM))
     except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
         raise UserError(f"{found} is not a readable TOML file: {exc}", source, "base") from None
 

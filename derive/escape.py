@@ -69,6 +69,30 @@ def md_text(text: str) -> str:
     return "".join(out)
 
 
+def md_code(text: str, cell: bool = False) -> str:
+    """Text as a Markdown code span: one line, fenced by more backticks than it holds.
+
+    With ``cell`` the span sits in a table row, where GitHub-flavoured Markdown splits on
+    ``|`` even inside code unless an odd number of backslashes precedes it, so each ``|`` gets
+    one more where needed (the table parser removes it again).
+    """
+    line = "".join(c if c.isprintable() else ascii(c)[1:-1] for c in text)
+    if cell:
+        line = re.sub(r"(\\*)\|", lambda m: m[1] + "\\" * (len(m[1]) % 2 == 0) + "|", line)
+    fence = "`" * (max((len(run) for run in re.findall("`+", line)), default=0) + 1)
+    pad = " " if line[:1] in ("`", " ", "") or line[-1:] in ("`", " ") else ""
+    return f"{fence}{pad}{line}{pad}{fence}"
+
+
+def figure_text(text: str) -> str:
+    """Text for a matplotlib title, label or legend: every ``$`` escaped.
+
+    So a user's string never starts mathtext: a name such as ``$`` + ``nosuchcommand`` + ``$``
+    would stop the figure with a parse error, after the whole flight.
+    """
+    return text.replace("$", "\\$")
+
+
 def py_literal(value: Any) -> str:
     """A Python literal of strings, numbers, lists and dicts (JSON syntax, sorted keys).
 

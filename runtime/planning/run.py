@@ -15,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from slungload.derive.escape import md_text
 from slungload.derive.validation import quoted
 from slungload.feedback import stage
 from slungload.files import json_text, staged_output, write_text
@@ -66,10 +67,10 @@ def flight_file(task: PlanTask, model: Model) -> str:
 def report(result: PlanResult, rec: dict[str, Any], pictures: list[str]) -> str:
     """report.md of a plan."""
     task = result.problem.task
-    lines = [f"# Plan {task.name}", "", task.description, "",
+    lines = [f"# Plan {md_text(task.name)}", "", md_text(task.description), "",
              f"**Outcome:** {verdict(rec)}.", "",
              "| quantity | value |", "|---|---|",
-             f"| model | {rec['model']} |",
+             f"| model | {md_text(rec['model'])} |",
              f"| start -> goal (load, NED m) | {list(task.start)} -> {list(task.goal)} |",
              f"| duration | {rec['duration_s']:.3f} s "
              f"({'minimum time' if task.free_time else 'fixed'}) |",

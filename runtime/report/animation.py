@@ -32,6 +32,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.colors import Normalize, to_rgba
 from matplotlib.lines import Line2D
 
+from slungload.derive.escape import figure_text
 from slungload.files import atomic_write
 from slungload.report.figures import COLORS, LOAD_COLOR, _figure
 from slungload.report.geometry import (
@@ -241,7 +242,7 @@ class Scene:
         bar.ax.tick_params(labelsize=8)
         fig.legend(handles=self._handles(), loc="outside lower center", ncol=6, fontsize=9,
                    frameon=False)
-        fig.suptitle(f"{result.scenario.name} (playing {self.speed:.1f}x real time)",
+        fig.suptitle(f"{figure_text(result.scenario.name)} (playing {self.speed:.1f}x real time)",
                      fontsize=11)
         self.clock = fig.text(0.01, 0.985, "", fontsize=11, va="top", animated=True)
         self.square = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1], [-1, -1]]) * self.half

@@ -7,6 +7,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from slungload.derive.escape import figure_text
 from slungload.report.figures import COLORS, STYLES, _figure, _savefig
 from slungload.tension import COMPRESSION_N, cable_minimum
 
@@ -45,5 +46,5 @@ def cable_tension(result: FlightResult, path: Path) -> Path:
     for ax in axes:
         ax.grid(alpha=0.3)
     axes[0].legend(loc="best", fontsize=8, ncol=max(1, len(least) // 2))
-    fig.suptitle(f"{result.scenario.name}: cable tilt and tension")
+    fig.suptitle(f"{figure_text(result.scenario.name)}: cable tilt and tension")
     return _savefig(fig, path)

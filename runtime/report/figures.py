@@ -19,6 +19,7 @@ from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
 from matplotlib.ticker import MaxNLocator
 
+from slungload.derive.escape import figure_text
 from slungload.files import atomic_write
 from slungload.tension import cable_chains
 
@@ -92,7 +93,7 @@ def leader_velocity(result: FlightResult, path: Path) -> Path:
     axes[3].set_xlabel("time [s]")
     axes[3].grid(alpha=0.3)
     axes[0].legend(loc="best", fontsize=8)
-    fig.suptitle(f"{result.scenario.name}: leader velocity and heading tracking")
+    fig.suptitle(f"{figure_text(result.scenario.name)}: leader velocity and heading tracking")
     return _savefig(fig, path)
 
 
@@ -159,7 +160,7 @@ def paths_figure(result: FlightResult) -> Figure:
     labels += ["start", "end"]
     fig.legend(handles, labels, loc="lower center", bbox_to_anchor=(0.5, 0.0),
                ncol=len(labels), fontsize=9)
-    fig.suptitle(f"{result.scenario.name}: quadrotor and load paths")
+    fig.suptitle(f"{figure_text(result.scenario.name)}: quadrotor and load paths")
     return fig
 
 
@@ -194,7 +195,8 @@ def formation_figure(result: FlightResult) -> Figure:
     if result.followers:
         fig.legend(loc="lower center", bbox_to_anchor=(0.5, 0.0), ncol=len(result.followers),
                    fontsize=9, title="follower (colour and line style)", title_fontsize=9)
-    fig.suptitle(f"{result.scenario.name}: formation error (leader + offset - follower, eq. 29)")
+    fig.suptitle(figure_text(result.scenario.name)
+                 + ": formation error (leader + offset - follower, eq. 29)")
     return fig
 
 
@@ -219,7 +221,8 @@ def load_angles(result: FlightResult, path: Path) -> Path:
     axes[3].set_xlabel("time [s]")
     axes[3].grid(alpha=0.3)
     axes[3].legend(loc="best", fontsize=8, ncol=max(1, len(cables) // 2))
-    fig.suptitle(f"{result.scenario.name}: load attitude (ZYX Euler angles) and cable tilt")
+    fig.suptitle(figure_text(result.scenario.name)
+                 + ": load attitude (ZYX Euler angles) and cable tilt")
     return _savefig(fig, path)
 
 
@@ -278,7 +281,7 @@ def rotor_figure(result: FlightResult, quad: str) -> Figure:
         ax.set_ylabel("rotor speed [rpm]")
     role = "leader" if quad == result.leader else "follower"
     fig.legend(loc="lower center", bbox_to_anchor=(0.5, 0.0), ncol=3, fontsize=9)
-    fig.suptitle(f"{s.name}: rotor speeds of {quad} ({role})")
+    fig.suptitle(f"{figure_text(s.name)}: rotor speeds of {quad} ({role})")
     return fig
 
 
@@ -327,7 +330,8 @@ def comparison(comp: Comparison, path: Path) -> Path:
     if followers:
         axes[1].legend(loc="best", fontsize=7, ncol=max(1, len(followers)))
     axes[-1].set_xlabel("time [s]")
-    fig.suptitle(f"{first.scenario.name}: controllers compared (offsets in the leader frame)")
+    fig.suptitle(figure_text(first.scenario.name)
+                 + ": controllers compared (offsets in the leader frame)")
     return _savefig(fig, path)
 
 

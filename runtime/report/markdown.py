@@ -13,6 +13,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from slungload.derive.escape import md_code, md_text
 from slungload.files import write_text
 from slungload.report import validity
 from slungload.report.definitions import definitions
@@ -64,7 +65,7 @@ def _scenario_table(result: FlightResult) -> list[str]:
     gtxt = (f"diag({', '.join(_fmt(v, 2) for v in np.diag(gain))}) 1/s" if diag
             else f"{np.round(gain, 3).tolist()}")
     rows = [
-        ("topology", f"`{s.topology}` (leader `{result.leader}`"
+        ("topology", f"{md_code(s.topology, cell=True)} (leader `{result.leader}`"
          + (f", follower{'s' if len(result.followers) > 1 else ''} "
             f"{', '.join(f'`{f}`' for f in result.followers)})" if result.followers else ")")),
         ("controller", f"{s.controller.upper()}"
@@ -319,11 +320,11 @@ def controller_comparison(result: FlightResult, picture: str | None = None) -> l
 def render(result: FlightResult, pictures: list[str], gif: str | None) -> str:
     """Markdown text of the report."""
     s, S = result.scenario, result.summary
-    lines = [f"# Flight report: {s.name}", ""]
+    lines = [f"# Flight report: {md_text(s.name)}", ""]  # user strings: text, never markup
     if s.description:
-        lines += [s.description, ""]
+        lines += [md_text(s.description), ""]
     src = s.source if s.source.endswith(".toml") else s.name
-    lines += [f"Reproduce with `slungload simulate {src} --out DIR`.", ""]
+    lines += [f"Reproduce with {md_code(f'slungload simulate {src} --out DIR')}.", ""]
     lines += ["## Scenario", ""] + _scenario_table(result) + [""]
     lines += ["### Leader reference profile", "",
               "Piecewise linear in time (world frame NED, vz < 0 climbs)."

@@ -20,6 +20,7 @@ from typing import Any
 
 import numpy as np
 
+from slungload.derive.escape import figure_text, md_code, md_text
 from slungload.sweep import run
 from slungload.sweep.spec import SweepSpec
 from slungload.sweep.table import write_atomic
@@ -49,23 +50,23 @@ def write_report(out_dir: Path, spec: SweepSpec, rows: Sequence[dict[str, Any]])
                and (a := _numeric(ok, m)) is not None and np.isfinite(a).any()]
     axes = [a.name for a in spec.axes if _numeric(rows, a.name) is not None]
     figures = _figures(out_dir / "figures", rows, ok, metrics, axes) if rows else []
-    lines = [f"# Sweep {spec.name}", ""]
+    lines = [f"# Sweep {md_text(spec.name)}", ""]  # the user's strings: text, never markup
     if spec.description:
-        lines += [spec.description, ""]
+        lines += [md_text(spec.description), ""]
     failed = [r for r in rows if r["status"] != "ok"]
     diverged = sum(bool(r.get("diverged")) for r in rows)
     wall = sum(r["wall_s"] or 0.0 for r in rows)
     seeds = (" (each run its own turbulence and sensor seed: the `seed` column)"
              if spec.per_run_seeds else "")
-    lines += [f"Base: `{spec.base}` ({spec.base_kind.replace('_', '-')}), seed {spec.seed}"
+    lines += [f"Base: {md_code(spec.base)} ({spec.base_kind.replace('_', '-')}), seed {spec.seed}"
               f"{seeds}, {spec.samples} draw(s) per grid point. {len(rows)} runs: {len(ok)} ok, "
               f"{len(failed)} failed ({diverged} diverged). Flight time summed over runs: "
               f"{wall:.1f} s. Table: `results.parquet`, `results.csv`.", ""]
     lines += _validity_counts(rows)
     lines += ["",
               "| axis | target | distribution |", "| --- | --- | --- |"]
-    lines += [f"| {a.name} | {a.kind} `{a.target}` | {a.distribution} {list(a.args)} |"
-              for a in spec.axes]
+    lines += [f"| {md_text(a.name)} | {a.kind} {md_code(a.target, cell=True)} | "
+              f"{a.distribution} {md_text(str(list(a.args)))} |" for a in spec.axes]
     lines += ["", "## Metrics (ok runs)", "", "| metric | min | median | p95 | max |",
               "| --- | --- | --- | --- | --- |"]
     for m in metrics:
@@ -76,7 +77,8 @@ def write_report(out_dir: Path, spec: SweepSpec, rows: Sequence[dict[str, Any]])
     if metrics and axes:
         lines += ["", "## Trends", "", "Spearman rank correlation of each metric with each "
                   "swept value (ok runs; +1: grows with it, 0: no monotone trend).", "",
-                  "| metric | " + " | ".join(axes) + " |", "|---" * (len(axes) + 1) + "|"]
+                  "| metric | " + " | ".join(map(md_text, axes)) + " |",
+                  "|---" * (len(axes) + 1) + "|"]
         for m in metrics:
             lines.append(f"| {m} | " + " | ".join(_fmt(_spearman(ok, a, m)) for a in axes)
                          + " |")
@@ -87,7 +89,7 @@ def write_report(out_dir: Path, spec: SweepSpec, rows: Sequence[dict[str, Any]])
         for reason, n in Counter(r["reason"].split(":")[0] + ": "
                                  + r["reason"].split(":", 1)[-1][:80].strip()
                                  for r in failed).most_common():
-            lines.append(f"| {reason.replace('|', '/')} | {n} |")
+            lines.append(f"| {md_text(reason)} | {n} |")
     else:
         lines.append("None.")
     lines += _worst(rows, spec, out_dir)
@@ -159,7 +161,8 @@ def _bounds(spec: SweepSpec, ok: Sequence[dict[str, Any]], axes: list[str]) -> l
         x = _numeric(ok, a)
         low = _fmt(float(x[over].min())) if over.any() else "-"
         high = _fmt(float(x[~over].max())) if (~over).any() else "-"
-        lines.append(f"- {a}: runs over the bounds from {low}; runs within them up to {high}.")
+        lines.append(f"- {md_text(a)}: runs over the bounds from {low}; runs within them up to "
+                     f"{high}.")
     return lines
 
 
@@ -175,11 +178,11 @@ def _worst(rows: Sequence[dict[str, Any]], spec: SweepSpec, out_dir: Path) -> li
     axes = [a.name for a in spec.axes]
     key = ERRORS if spec.base_kind == "flight" else ("max_joint_residual_m",)
     lines = ["", "## Worst runs", "", "Failed runs first, then the largest formation error "
-             f"(replay one: `slungload sweep {out_dir} --replay RUN_ID`).", "",
-             "| run_id | " + " | ".join(axes + list(key)) + " | status | validity |",
+             f"(replay one: {md_code(f'slungload sweep {out_dir} --replay RUN_ID')}).", "",
+             "| run_id | " + " | ".join([*map(md_text, axes), *key]) + " | status | validity |",
              "|---" * (len(axes) + len(key) + 3) + "|"]
     for r in ranked:
-        cells = [str(r[a]) if not isinstance(r[a], float) else _fmt(r[a]) for a in axes]
+        cells = [md_text(str(r[a])) if not isinstance(r[a], float) else _fmt(r[a]) for a in axes]
         cells += [_fmt(r[k]) if isinstance(r[k], float) else "-" for k in key]
         lines.append(f"| `{r['run_id']}` | " + " | ".join(cells)
                      + f" | {r['status']} | {r.get('validity') or '-'} |")
@@ -220,7 +223,7 @@ def _figures(folder: Path, rows: Sequence[dict[str, Any]], ok: Sequence[dict[str
                 tx, ty = _trend(x, y)
                 ax.plot(tx, ty, "-", color="C3", lw=1.5)
                 if i == len(metrics) - 1:
-                    ax.set_xlabel(a)
+                    ax.set_xlabel(figure_text(a))
                 if j == 0:
                     ax.set_ylabel(m, fontsize=8)
         fig.tight_layout()
@@ -249,8 +252,8 @@ def _failure_map(rows: Sequence[dict[str, Any]], axes: list[str], subplots: Any)
             ax.plot(x[sel], y[sel], marker, ms=4, color=color, ls="none",
                     label=f"{k} ({int(sel.sum())})")
         ax.set_yticks(range(len(OUTCOMES)), OUTCOMES)
-        ax.set_xlabel(a)
-        ax.set_title(f"outcome against {a}", fontsize=9)
+        ax.set_xlabel(figure_text(a))
+        ax.set_title(figure_text(f"outcome against {a}"), fontsize=9)
     if len(axes) > 1:
         ax = axs[0, -1]
         x, z = _numeric(rows, axes[0]), _numeric(rows, axes[1])
@@ -259,8 +262,8 @@ def _failure_map(rows: Sequence[dict[str, Any]], axes: list[str], subplots: Any)
             marker, color = _STYLE[k]
             ax.plot(x[sel], z[sel], marker, ms=4, color=color, ls="none",
                     label=f"{k} ({int(sel.sum())})")
-        ax.set_xlabel(axes[0])
-        ax.set_ylabel(axes[1])
+        ax.set_xlabel(figure_text(axes[0]))
+        ax.set_ylabel(figure_text(axes[1]))
         ax.set_title("failure map", fontsize=9)
     axs[0, -1].legend(fontsize=7)
     fig.tight_layout()

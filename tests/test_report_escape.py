@@ -16,6 +16,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from slungload import cli
 from slungload.derive import escape
 from slungload.flight import simulate, write_outputs
 from slungload.report import markdown
@@ -121,3 +122,17 @@ def test_a_code_span_holds_any_text_on_one_line(text):
 def test_figure_text_never_starts_mathtext(text):
     shown = escape.figure_text(text)
     assert shown.count("$") == shown.count("\\$")  # matplotlib: no unescaped dollar, no math
+
+
+def test_a_hostile_plan_name_and_description_stay_text_in_the_report(tmp_path):
+    # An obstacle on the goal: proved infeasible before any solve, and the report is written.
+    task = tmp_path / "blocked.toml"
+    task.write_text(f"name = {json.dumps(NAME)}\ndescription = {json.dumps(DESCRIPTION)}\n"
+                    'topology = "two_quad"\n[start]\nload_position = [0, 0, -3]\n'
+                    '[goal]\nload_position = [4, 0, -3]\n[time]\nduration = 5.0\nnodes = 20\n'
+                    '[[obstacle]]\nshape = "sphere"\ncenter = [4, 0, -3]\nradius = 0.5\n')
+    out = tmp_path / "out"
+    assert cli.main(["--quiet", "plan", str(task), "--out", str(out), "--no-figures"]) == 1
+    text = (out / "report.md").read_text()
+    check_document(text, {"# Plan ", "## "})
+    assert readable(text.split("\n", 1)[0]) == f"# Plan {NAME}"

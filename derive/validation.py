@@ -30,7 +30,8 @@ BOM = "\ufeff"
 """The UTF-8 byte order mark some editors put first; TOML files are read without it."""
 
 
-def input_file(path: str | Path, source: str | None = None) -> Path:
+def input_file(path: str | Path, source: str | None = None, entry: str | None = None,
+               wanted: str = "a TOML file") -> Path:
     """Check that ``path`` is a file to read, without opening it (a FIFO cannot block).
 
     Parameters
@@ -39,6 +40,10 @@ def input_file(path: str | Path, source: str | None = None) -> Path:
         The file; a symbolic link is followed.
     source : str, optional
         How messages name it (default: ``str(path)``).
+    entry : str, optional
+        The entry that named the file, when ``source`` is another file.
+    wanted : str
+        What to give instead, for the message.
 
     Returns
     -------
@@ -54,17 +59,18 @@ def input_file(path: str | Path, source: str | None = None) -> Path:
     """
     source = str(path) if source is None else source
     path = Path(path)
-    check_name(path, source)
+    label = source if entry is None else f"{source}: {entry}"
+    check_name(path, label)
     try:
         what = kind(path)
         if what is not None and what.startswith("a symbolic link") and os.path.exists(path):
             what = kind(os.path.realpath(path))
     except OSError as exc:
-        raise UserError(f"cannot look at the file ({exc.strerror or exc})", source) from None
+        raise UserError(f"cannot look at the file ({exc.strerror or exc})", label) from None
     if what is None:
-        raise UserError("file not found", source)
+        raise UserError("file not found", label)
     if what != "an existing file":
-        raise UserError(f"is {what}, not a regular file; give a TOML file", source)
+        raise UserError(f"is {what}, not a regular file; give {wanted}", label)
     return path
 
 

@@ -252,3 +252,16 @@ def test_a_killed_compiles_temporaries_go_at_the_next_build(tmp_path, monkeypatc
     assert cbuild.verified(lib)
     assert {p.name for p in cache.iterdir() if not p.name.startswith("small-")} == {
         running.name, legacy_young.name, mine.name}
+
+
+@pytest.mark.parametrize("make", [lambda p: p.mkdir(), lambda p: os.mkfifo(p)])
+def test_a_flights_plan_file_that_is_a_folder_or_fifo_says_so_without_blocking(here, make):
+    (here / "f.toml").write_text('name = "f"\ncontroller = "tvlqr"\n[plan]\nfile = "p.npz"\n')
+    make(here / "p.npz")
+    proc = subprocess.run([sys.executable, "-m", "slungload.cli", "simulate", "f.toml", "--out",
+                           "o"], cwd=here, capture_output=True, text=True, timeout=120)
+    what = "a folder" if (here / "p.npz").is_dir() else "a FIFO (named pipe)"
+    assert proc.returncode == 2 and proc.stderr.count("\n") == 1, proc.stderr
+    assert proc.stderr.startswith("slungload: error: f.toml: plan.file ")
+    assert proc.stderr.endswith(f"p.npz: is {what}, not a regular file; give the plan's .npz "
+                                "file\n")

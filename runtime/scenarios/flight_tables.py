@@ -7,6 +7,7 @@ where the numerics still mean something.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
@@ -215,8 +216,9 @@ def _plan(table: Mapping[str, Any], source: str, folder: Path) -> PlanSpec:
     name = val.string(val.require(table, "file", source, "plan", "the plan's .npz file"),
                       source, "plan.file")
     path = Path(name) if Path(name).is_absolute() else folder / name
-    if not path.is_file():
+    if not os.path.lexists(path):
         raise UserError(f"plan file not found: {path}", source, "plan.file")
+    val.input_file(path, source, f"plan.file {path}", "the plan's .npz file")
     reference = PlanReference.load(path, str(path))
     q = _group_weights(table.get("q", {}), WEIGHT_GROUPS, source, "plan.q", positive=False)
     r = _group_weights(table.get("r", {}), INPUT_GROUPS, source, "plan.r", positive=True)

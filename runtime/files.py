@@ -48,8 +48,11 @@ RESULT_PATTERNS = ("trajectory.csv", "summary.json", "report.md", "flight.gif", 
 """The names an older slungload (before the marker) wrote: a folder holding only these is
 results; any other file means it is the user's folder, which a run must not replace."""
 
-
 _STAGE = re.compile(r"\..*\.new-(?:(?P<owner>[A-Za-z0-9-]+\.\d+)-)?[a-z0-9_]{8}")
+"""A staging folder's name: ``.OUT.new-HOST.PID-XXXXXXXX`` (``.OUT.new-XXXXXXXX`` before the
+owner was put in)."""
+
+
 def umask() -> int:
     """The process umask (read by setting and restoring it)."""
     mask = os.umask(0o022)
@@ -178,15 +181,23 @@ def _what(path: Path, label: str) -> str | None:
         raise UserError(f"cannot look at it ({_problem(exc)})", label) from None
 
 
+def _forbidden_place(path: Path) -> str | None:
+    """``the root folder``, ``the current folder`` or ``a folder above the current one``."""
+    cwd = {Path.cwd(), Path.cwd().resolve()}
+    places = {Path(os.path.abspath(path)), Path(os.path.realpath(path))}
+    if any(p == Path(p.anchor) for p in places):
+        return "the root folder"
+    if path.name in ("", ".") or places & cwd:
+        return "the current folder"
+    if path.name == ".." or any(p in c.parents for p in places for c in cwd):
+        return "a folder above the current one"
+    return None
+
+
 def _check_replaceable(path: Path, label: str, noun: str) -> str | None:
     """The rules for a path that results replace as a whole; returns :func:`kind`."""
     what = _what(path, label)
-    absolute, cwd = Path(os.path.abspath(path)), Path.cwd()
-    places = {absolute, Path(os.path.realpath(path))}
-    which = ("the root folder" if absolute == Path(absolute.anchor) else
-             "the current folder" if path.name in ("", ".") or places & {cwd, cwd.resolve()}
-             else "a folder above the current one" if path.name == ".." or any(
-                 p in cwd.parents or p in cwd.resolve().parents for p in places) else None)
+    which = _forbidden_place(path)
     if which:
         raise UserError(f"is {which}, which results must not replace; give a new {noun}", label)
     if what is not None and what.startswith("a symbolic link"):

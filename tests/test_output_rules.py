@@ -238,20 +238,25 @@ def test_a_killed_compiles_temporaries_go_at_the_next_build(tmp_path, monkeypatc
     src = tmp_path / "small.c"
     src.write_text("double small_twice(double x) { return 2 * x; }\n")
     host = pathkind.owner().rsplit(".", 1)[0]
-    killed = [cache / f".lib-0123456789abcdef.so.{host}.{dead_pid()}.abcd1234.so{s}"
-              for s in ("", ".json")]
-    running = cache / f".lib-0123456789abcdef.so.{pathkind.owner()}.efgh5678.so"
-    legacy_old = cache / ".lib-0123456789abcdef.so.ijkl9012.so"
-    legacy_young = cache / ".lib-0123456789abcdef.so.mnop3456.so"
-    mine = cache / "notes.so"
-    for p in (*killed, running, legacy_old, legacy_young, mine):
-        p.write_bytes(b"\0" * 1000)
-        age(p, 2 * pathkind.GRACE)
-    age(legacy_old, 2 * pathkind.STALE_AGE)
-    lib = cbuild.build([src], "small")
-    assert cbuild.verified(lib)
-    assert {p.name for p in cache.iterdir() if not p.name.startswith("small-")} == {
-        running.name, legacy_young.name, mine.name}
+
+    def leftovers():
+        killed = [cache / f".lib-0123456789abcdef.so.{host}.{dead_pid()}.abcd1234.so{s}"
+                  for s in ("", ".json")]
+        running = cache / f".lib-0123456789abcdef.so.{pathkind.owner()}.efgh5678.so"
+        legacy_old = cache / ".lib-0123456789abcdef.so.ijkl9012.so"
+        legacy_young = cache / ".lib-0123456789abcdef.so.mnop3456.so"
+        mine = cache / "notes.so"
+        for p in (*killed, running, legacy_old, legacy_young, mine):
+            p.write_bytes(b"\0" * 1000)
+            age(p, 2 * pathkind.GRACE)
+        age(legacy_old, 2 * pathkind.STALE_AGE)
+        return {running.name, legacy_young.name, mine.name}
+
+    for compiled in ("now", "already"):  # the next compile, and the next load of a cached one
+        kept = leftovers()
+        lib = cbuild.build([src], "small")
+        assert cbuild.verified(lib), compiled
+        assert {p.name for p in cache.iterdir() if not p.name.startswith("small-")} == kept
 
 
 @pytest.mark.parametrize("make", [lambda p: p.mkdir(), lambda p: os.mkfifo(p)])

@@ -6,8 +6,9 @@ match (a truncated or overwritten file would crash the process with a bus error 
 is rebuilt. Old libraries of a name are pruned (see :data:`KEEP` and :data:`PRUNE_AGE`).
 
 A compile writes ``.<lib>.<host>.<pid>.XXXXXXXX.so`` (and its ``.json``) and renames it into
-place; a compile that was killed leaves them behind, and the next build removes them once their
-pid is dead (:func:`slungload.pathkind.abandoned`; a concurrent compile's are never touched).
+place; a compile that was killed leaves them behind, and the next build (every load of a
+compiled model) removes them once their pid is dead (:func:`slungload.pathkind.abandoned`; a
+concurrent compile's are never touched).
 """
 
 from __future__ import annotations
@@ -140,11 +141,11 @@ def build(sources: list[Path], name: str) -> Path:
         digest.update(src.name.encode() + b"\0" + src.read_bytes())
     digest.update(" ".join(CFLAGS).encode())
     target = cache_dir() / f"{name}-{digest.hexdigest()[:16]}.so"
+    remove_abandoned(target.parent)  # every load: a killed compile's leftovers go at once
     if verified(target):
         with contextlib.suppress(OSError):
             os.utime(_sidecar(target))  # marks it used, for pruning
         return target
-    remove_abandoned(target.parent)
     try:
         target.parent.mkdir(parents=True, exist_ok=True)
         fd, tmp = tempfile.mkstemp(prefix=f".{target.name}.{owner()}.", suffix=".so",

@@ -270,3 +270,24 @@ def test_a_flights_plan_file_that_is_a_folder_or_fifo_says_so_without_blocking(h
     assert proc.stderr.startswith("slungload: error: f.toml: plan.file ")
     assert proc.stderr.endswith(f"p.npz: is {what}, not a regular file; give the plan's .npz "
                                 "file\n")
+
+
+def test_the_staging_folder_of_a_flight_killed_with_sigkill_goes_at_the_next_run(here, capsys):
+    (here / "long.toml").write_text(TINY.replace("duration = 0.02", "duration = 600.0"))
+    proc = subprocess.Popen([sys.executable, "-m", "slungload.cli", "simulate", "long.toml",
+                             "--out", "o"], cwd=here, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 120
+        while not list(here.glob(".o.new-*")) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        stages = list(here.glob(".o.new-*"))
+        assert stages and proc.poll() is None
+        time.sleep(0.5)  # into the flight
+    finally:
+        proc.kill()
+        proc.wait()
+    assert [p for p in stages if p.is_dir()] == stages  # what the issue saw: left forever
+    for p in stages:
+        age(p, 2 * pathkind.GRACE)
+    assert cli.main(["simulate", "s.toml", "--out", "o"]) == 0, capsys.readouterr().err
+    assert not list(here.glob(".o.new-*")) and (here / "o" / "summary.json").is_file()

@@ -107,6 +107,11 @@ def test_a_sweep_folder_is_marked_and_resumed_and_older_ones_are_still_accepted(
     assert driver.is_sweep_folder(here / "new")
     (here / "new" / "sweep.json").rename(here / "new" / "other.json")
     assert not driver.is_sweep_folder(here / "new")
+    flight = here / "flight"  # a flight's results are slungload's, but not a sweep's to mix in
+    flight.mkdir()
+    (flight / files.MARKER).touch()
+    (flight / "summary.json").write_text("{}")
+    assert not driver.is_sweep_folder(flight)
 
 
 @pytest.mark.parametrize("name", ["simulate", "sweep", "linearize"])

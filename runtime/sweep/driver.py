@@ -117,9 +117,8 @@ def _manifest(spec: SweepSpec) -> dict[str, Any]:
 
 
 def is_sweep_folder(folder: Path) -> bool:
-    """Empty, or written by a sweep (marked, or holding a ``sweep.json`` of older versions)."""
-    return (folder / files.MARKER).is_file() or (folder / MANIFEST).is_file() \
-        or next(folder.iterdir(), None) is None
+    """Empty, or a sweep's (it holds ``sweep.json``; a flight's results folder is not one)."""
+    return (folder / MANIFEST).is_file() or next(folder.iterdir(), None) is None
 
 
 def _claim(out_dir: Path, spec: SweepSpec) -> None:

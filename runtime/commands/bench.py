@@ -16,7 +16,8 @@ from pathlib import Path
 
 from slungload.derive.errors import UserError
 
-PARTS = ("derive", "eval", "rk4", "closed-loop", "peers", "sweep", "main-job", "plan")
+PARTS = ("derive", "eval", "rk4", "closed-loop", "peers", "sweep", "main-job", "plan",
+         "nmpc")
 MAIN = ["two_quad", "three_quad"]
 SWEEP = [f"star:{n}" for n in range(1, 9)]
 QUICK_SWEEP = ["star:1", "star:2", "star:4"]
@@ -162,12 +163,22 @@ def run(args: argparse.Namespace) -> int:
         plans = plan_part.plan_rows(table, names, slow, () if quick else (2, 4), say=_say,
                                     large_repeats=1)
 
+    nmpc: dict = {}
+    if "nmpc" in parts:
+        from slungload.bench import nmpc as nmpc_part
+
+        nmpc = nmpc_part.nmpc_rows(table, nmpc_part.QUICK if quick else nmpc_part.CASES,
+                                   say=_say)
+
     _ratios(table, rhs, rk4, derived, mj, kane)
     _targets(table, rk4, derived, mj, kane, flights, quick)
     _main_job_targets(table, main_job, "main-job" in parts)
     from slungload.bench.plans import plan_targets
 
     plan_targets(table, plans, ran="plan" in parts)
+    from slungload.bench.nmpc import nmpc_targets
+
+    nmpc_targets(table, nmpc, ran="nmpc" in parts)
 
     elapsed = time.perf_counter() - started
     command = "slungload bench " + " ".join(shlex.quote(a) for a in sys.argv[2:]) \

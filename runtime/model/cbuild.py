@@ -117,11 +117,8 @@ def remove_abandoned(folder: Path) -> list[Path]:
     return removed
 
 
-def build(sources: list[Path], name: str, flags: tuple[str, ...] = ()) -> Path:
+def build(sources: list[Path], name: str) -> Path:
     """Compile ``sources`` into ``<cache>/<name>-<hash>.so`` unless a verified copy is there.
-
-    ``flags`` are extra compiler flags (``-fopenmp`` for code with parallel loops); they are
-    part of the library's hash.
 
     The library is written under a temporary name and renamed, so a failed or concurrent
     build never leaves a broken library in the cache.
@@ -142,7 +139,7 @@ def build(sources: list[Path], name: str, flags: tuple[str, ...] = ()) -> Path:
     digest = hashlib.sha256()
     for src in sources:
         digest.update(src.name.encode() + b"\0" + src.read_bytes())
-    digest.update(" ".join([*CFLAGS, *flags]).encode())
+    digest.update(" ".join(CFLAGS).encode())
     target = cache_dir() / f"{name}-{digest.hexdigest()[:16]}.so"
     remove_abandoned(target.parent)  # every load: a killed compile's leftovers go at once
     if verified(target):
@@ -159,8 +156,7 @@ def build(sources: list[Path], name: str, flags: tuple[str, ...] = ()) -> Path:
                                f"({exc.strerror or exc})") from None
     stage(f"compiling {name} (first use only; cached in {target.parent})")
     try:
-        cmd = [cc, *CFLAGS, *flags, "-I", str(sources[0].parent), *map(str, sources), "-o", tmp,
-               "-lm"]
+        cmd = [cc, *CFLAGS, "-I", str(sources[0].parent), *map(str, sources), "-o", tmp, "-lm"]
         proc = subprocess.run(cmd, capture_output=True, text=True)
         if proc.returncode != 0:
             said = (proc.stderr + proc.stdout).strip()[-4000:]

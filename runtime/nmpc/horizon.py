@@ -17,9 +17,6 @@ model, node count and RK4 substep count.
 
 from __future__ import annotations
 
-import contextlib
-import os
-from collections.abc import Iterator
 from dataclasses import dataclass
 from typing import Any
 
@@ -73,13 +70,6 @@ class Horizon:
     nz: int
     nr: int
     compiled: bool
-
-
-@contextlib.contextmanager
-def _quiet_stderr() -> Iterator[None]:
-    """Silence stderr for the block: CasADi writes through Python's ``sys.stderr``."""
-    with open(os.devnull, "w") as null, contextlib.redirect_stderr(null):
-        yield
 
 
 def path_task(model: Model, tension_min: float, separation_min: float) -> PlanTask:
@@ -145,15 +135,14 @@ def build(model: Model, nodes: int, substeps: int, spins: dict[str, np.ndarray],
     stage = ca.Function("nmpc_stage", [x, f, xrm, urm, p, h, c, Lqm, Lrm],
                         [xplus, A, Bf, gk, Gx, Gf, H, q])
     name = f"nmpc_{model.name}_n{nodes}_rk{substeps}"
-    # The stages are independent: OpenMP spreads them over the cores (two here).  CasADi's
-    # own virtual machine has no OpenMP and says so on stderr; the generated C has it.
-    with _quiet_stderr():
-        mapped = stage.map(f"{name}_map", "openmp", nodes, [4, 5, 6, 7, 8], [])
-        args = mapped.mx_in()
-        stages = ca.Function(f"{name}_stages", args, mapped.call(args),
-                             ["X", "F", "Xref", "Uref", "p", "h", "c", "Lq", "Lr"],
-                             ["Xplus", "A", "B", "g", "Gx", "Gf", "H", "q"])
-    lib = compile_functions([stages, terminal], name, flags=("-fopenmp",))
+    # Serial over the nodes.  OpenMP over two threads was measured 2 to 5 times *slower* on
+    # this shared 2-core machine (load 5: a parallel loop waits for its descheduled thread).
+    mapped = stage.map(f"{name}_map", "serial", nodes, [4, 5, 6, 7, 8], [])
+    args = mapped.mx_in()
+    stages = ca.Function(f"{name}_stages", args, mapped.call(args),
+                         ["X", "F", "Xref", "Uref", "p", "h", "c", "Lq", "Lr"],
+                         ["Xplus", "A", "B", "g", "Gx", "Gf", "H", "q"])
+    lib = compile_functions([stages, terminal], name)
     if lib is not None:
         stages, terminal = lib[stages.name()], lib[terminal.name()]
     return Horizon(stages, terminal, labels, path.constants, nx, nf, nz, int(r.shape[0]),

@@ -15,10 +15,10 @@ Every key, with its default:
     substeps = 1              # RK4 steps per interval (1..8)
     tension_min = 0.2         # N: least tension at both ends of every cable body
     separation_min = 0.5      # m: least distance between any two quadrotors' centres
-    qp_solver = "daqp"        # "daqp": the QP condensed onto the rotor thrusts, DAQP's dense
-                              # active set; "hpipm": the sparse stage-wise QP, HPIPM's Riccati
-                              # interior point (both in the CasADi wheel; README "NMPC" times
-                              # them)
+    qp_solver = "hpipm"       # "hpipm": the sparse stage-wise QP, HPIPM's Riccati interior
+                              # point; "daqp": the QP condensed onto the rotor thrusts, DAQP's
+                              # dense active set (both in the CasADi wheel; README "NMPC"
+                              # times them)
     qp_iterations = 30        # iterations per control step (DAQP: 50 times this)
     parameters = {}           # the NMPC model's parameters that differ from its defaults;
                               # the flight's [parameters] and --set change the plant only
@@ -42,7 +42,7 @@ from slungload.scenarios.flight_tables import _group_weights, _topology
 
 KEYS = {"model", "horizon", "nodes", "substeps", "tension_min", "separation_min",
         "qp_solver", "qp_iterations", "parameters", "q", "r"}
-QP_SOLVERS = ("daqp", "hpipm")
+QP_SOLVERS = ("hpipm", "daqp")
 MAX_NODES = 60
 MAX_SUBSTEPS = 8
 MAX_HORIZON = 10.0  # s: far beyond what the formation's swing needs
@@ -58,7 +58,7 @@ class NMPCSettings:
     substeps: int = 1
     tension_min: float = 0.2
     separation_min: float = 0.5
-    qp_solver: str = "daqp"
+    qp_solver: str = "hpipm"
     qp_iterations: int = 30
     parameters: dict[str, float] = field(default_factory=dict)
     q: dict[str, float] = field(default_factory=dict)

@@ -64,16 +64,15 @@ class ModelFunctions:
                    serial["kinematics"])
 
 
-def compile_functions(functions: list[Any], name: str, sparsity: tuple[str, ...] = (),
-                      flags: tuple[str, ...] = ()) -> dict[str, Any] | None:
+def compile_functions(functions: list[Any], name: str,
+                      sparsity: tuple[str, ...] = ()) -> dict[str, Any] | None:
     """Generate C for CasADi ``functions``, compile it into the compile cache, load externals.
 
     The library is cached by the hash of its source (:func:`slungload.model.cbuild.build`), so
     a topology and a number of RK4 steps compile once.  ``None`` without a C compiler (the
     functions then run in CasADi's virtual machine, about 20 times slower).  The functions
     named in ``sparsity`` also carry their Jacobian's sparsity into the C, so that CasADi's
-    AD through the loaded function keeps the structural zeros.  ``flags`` go to the
-    compiler (``-fopenmp`` for mapped functions with OpenMP parallelization).
+    AD through the loaded function keeps the structural zeros.
     """
     if cbuild.compiler() is None:
         return None
@@ -84,7 +83,7 @@ def compile_functions(functions: list[Any], name: str, sparsity: tuple[str, ...]
             cg.add(f, f.name() in sparsity)
         cg.generate(tmp + "/")
         try:
-            lib = cbuild.build([source], name, flags)
+            lib = cbuild.build([source], name)
         except (FileNotFoundError, cbuild.CacheUnavailableError):
             return None
     return {f.name(): ca.external(f.name(), str(lib)) for f in functions}

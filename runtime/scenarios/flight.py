@@ -13,6 +13,8 @@ followers keep their places. Every key, with its default:
                                   # "lqr": slungload.control.formation_lqr (a full-formation LQR)
                                   # "tvlqr": fly a [plan] (slungload.control.tvlqr); the default
                                   # when the file has a [plan]
+                                  # "nmpc": the real-time NMPC (slungload.nmpc), set by an
+                                  # optional [nmpc] table (slungload.nmpc.settings)
     paper = "V.A"                 # optional: compare with the paper's section V.A or V.B results
     compare = ["lqr"]             # optional: after the main flight, fly the same scenario with
                                   # these other controllers too, every one (the main

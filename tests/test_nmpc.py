@@ -13,6 +13,7 @@ from slungload.flight.setup import prepare
 from slungload.flight.simulate import simulate
 from slungload.model import load_model
 from slungload.nmpc import qp as nmpc_qp
+from slungload.nmpc.horizon import refreshed, subset_size
 from slungload.nmpc.settings import parse
 from slungload.nmpc.state_map import StateMap
 from slungload.planning.dynamics import (
@@ -58,7 +59,7 @@ def test_first_step_is_the_hover_lqr_near_hover(hover_controller):
     spins = {b: tuple(a) for b, a in c.spins.items()}
     rel = []
     for d in (0.02, 0.005):
-        c.rti.X = None  # a fresh horizon, its guess the hover
+        c.rti.X = c.rti.A = None  # a fresh horizon, its guess the hover
         x = c.trim.x.copy()
         x[0] += d
         x[1] -= d
@@ -194,6 +195,15 @@ def test_the_chain_maps_to_its_chord():
     with pytest.raises(UserError, match="no cable of the plant|no body"):
         StateMap(load_model("two_quad", "c"), load_model("two_quad", "c").default_params,
                  model, "t")
+
+
+@pytest.mark.parametrize("nodes, refresh", [(10, 1), (10, 2), (10, 3), (7, 4), (2, 2)])
+def test_every_node_is_refreshed_within_refresh_steps(nodes, refresh):
+    seen = [set(refreshed(nodes, refresh, step)) for step in range(refresh)]
+    assert all(0 in s for s in seen)
+    assert set().union(*seen) == set(range(nodes))
+    assert all(len(refreshed(nodes, refresh, k)) == subset_size(nodes, refresh)
+               for k in range(refresh))
 
 
 def test_rotor_inputs_cover_every_quadrotor(hover_controller):

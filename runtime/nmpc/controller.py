@@ -110,7 +110,7 @@ class NMPCController:
         Pi = V @ V.T
         self.Q, self.R, self.P = Pi @ Q @ Pi, R, P
         self.horizon = build(model, s.nodes, s.substeps, self.spins, s.tension_min,
-                             s.separation_min)
+                             s.separation_min, s.refresh)
         ng = len(self.horizon.labels)
         qp_class = CondensedQP if s.qp_solver == "daqp" else StageQP
         self.qp = qp_class(s.nodes, L.nx, self.horizon.nf, ng, s.qp_iterations)
@@ -118,7 +118,7 @@ class NMPCController:
         hi = np.repeat([b[1] for b in rotor_limits], 4)
         weights = (_sqrtm(self.Q), np.sqrt(np.diag(R)), _sqrtm(P))
         self.rti = RealTimeIteration(self.horizon, self.qp, params, self.h, (lo, hi), weights,
-                                     tuple(L.quaternion_slots))
+                                     tuple(L.quaternion_slots), s.refresh)
         self._reference_grid()
         self.steps = 0
 
@@ -222,7 +222,7 @@ class NMPCController:
         load = os.getloadavg()[0] if hasattr(os, "getloadavg") else math.nan
         return {
             "model": self.model.name, "horizon_s": s.horizon, "nodes": s.nodes,
-            "substeps": s.substeps, "tension_min_N": s.tension_min,
+            "substeps": s.substeps, "refresh": s.refresh, "tension_min_N": s.tension_min,
             "separation_min_m": s.separation_min, "qp_solver": s.qp_solver,
             "compiled": self.horizon.compiled,
             "steps": int(total.size),

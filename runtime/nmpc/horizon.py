@@ -33,6 +33,7 @@ from slungload.planning.dynamics import (
     compile_functions,
     frozen_step_function,
     rotor_map,
+    step_function,
 )
 from slungload.planning.task import PlanTask
 
@@ -47,10 +48,13 @@ class Horizon:
     Attributes
     ----------
     stages : casadi.Function
-        ``(X, F, Xref, Uref, p, h, c, Lq, Lr) -> (Xplus, A, B, g, Gx, Gf, H, q)`` over ``N``
-        stages side by side (``X`` is ``nx x N``, ``A`` is ``nx x (nx N)``, ...).
+        ``(X, F, Xref, Uref, p, h, c, Lq, Lr) -> (Xplus, g, Gx, Gf, H, q)`` over ``N``
+        stages side by side (``X`` is ``nx x N``, ``Gx`` is ``ng x (nx N)``, ...).
     terminal : casadi.Function
         ``(x, xref, Lp) -> (H, q)`` of the terminal cost.
+    sensitivities : dict
+        Node count to ``(X, F, p, h) -> (A, B)`` over that many nodes (the frozen-Jacobian
+        RK4 sensitivities of :func:`~slungload.planning.dynamics.frozen_step_function`).
     labels : list of (str, str)
         Family and name of every constraint row of ``g``.
     constants : numpy.ndarray
@@ -63,6 +67,7 @@ class Horizon:
 
     stages: Any
     terminal: Any
+    sensitivities: dict[int, Any]
     labels: list[tuple[str, str]]
     constants: np.ndarray
     nx: int
@@ -90,9 +95,28 @@ def _error(model: Model, x: Any, xref: Any, spins: dict[str, np.ndarray]) -> Any
     return ca.vertcat(*z)
 
 
+def subset_size(nodes: int, refresh: int) -> int:
+    """Nodes whose sensitivities one step recomputes: the first, and every ``refresh``-th."""
+    return 1 + -(-(nodes - 1) // refresh)
+
+
+def refreshed(nodes: int, refresh: int, step: int) -> np.ndarray:
+    """Which nodes step ``step`` recomputes, padded with node 0 to a fixed count.
+
+    Node 0 (the new measurement) and the nodes ``k >= 1`` with ``k = step (mod refresh)``.
+    """
+    rest = [k for k in range(1, nodes) if k % refresh == step % refresh]
+    out = [0, *rest]
+    return np.array(out + [0] * (subset_size(nodes, refresh) - len(out)), dtype=int)
+
+
 def build(model: Model, nodes: int, substeps: int, spins: dict[str, np.ndarray],
-          tension_min: float, separation_min: float) -> Horizon:
-    """Build and compile the stage and terminal functions of ``model`` over ``nodes`` stages."""
+          tension_min: float, separation_min: float, refresh: int = 1) -> Horizon:
+    """Build and compile the stage and terminal functions of ``model`` over ``nodes`` stages.
+
+    The sensitivities are also mapped over :func:`subset_size` nodes, for the steps that
+    recompute only every ``refresh``-th node's (:mod:`slungload.nmpc.rti`).
+    """
     L = model.layout
     fns = ModelFunctions.of(model)
     B = rotor_map(model)
@@ -122,18 +146,20 @@ def build(model: Model, nodes: int, substeps: int, spins: dict[str, np.ndarray],
     terminal = ca.Function(f"nmpc_{model.name}_terminal", [xs, xr, Lp],
                            [2 * ca.mtimes(JN.T, JN), 2 * ca.mtimes(JN.T, rN)],
                            ["x", "xref", "Lp"], ["H", "q"])
-    # One stage in MX: the step and its sensitivities (generated model functions) beside the
-    # local SX blocks; mapped over the nodes.
-    step = frozen_step_function(model, fns, substeps)
+    # In MX: the exact step (generated model functions) beside the local SX blocks, at every
+    # node; the sensitivities, three quarters of the cost, over a subset of the nodes.
+    frozen = frozen_step_function(model, fns, substeps)
+    exact = step_function(model, fns, substeps)
     x, f = ca.MX.sym("x", nx), ca.MX.sym("f", nf)
     xrm, urm = ca.MX.sym("xref", nx), ca.MX.sym("uref", len(rows))
     p, h = ca.MX.sym("p", L.np), ca.MX.sym("h")
     c = ca.MX.sym("c", cs.shape[0])
     Lqm, Lrm = ca.MX.sym("Lq", nz, nz), ca.MX.sym("Lr", len(rows))
-    xplus, A, Bf = step(x, f, p, h)
     gk, Gx, Gf, H, q = local(x, f, xrm, urm, p, c, Lqm, Lrm)
     stage = ca.Function("nmpc_stage", [x, f, xrm, urm, p, h, c, Lqm, Lrm],
-                        [xplus, A, Bf, gk, Gx, Gf, H, q])
+                        [exact(x, f, p, h), gk, Gx, Gf, H, q])
+    _, A, Bf = frozen(x, f, p, h)
+    sens = ca.Function("nmpc_sensitivities", [x, f, p, h], [A, Bf])
     name = f"nmpc_{model.name}_n{nodes}_rk{substeps}"
     # Serial over the nodes.  OpenMP over two threads was measured 2 to 5 times *slower* on
     # this shared 2-core machine (load 5: a parallel loop waits for its descheduled thread).
@@ -141,9 +167,16 @@ def build(model: Model, nodes: int, substeps: int, spins: dict[str, np.ndarray],
     args = mapped.mx_in()
     stages = ca.Function(f"{name}_stages", args, mapped.call(args),
                          ["X", "F", "Xref", "Uref", "p", "h", "c", "Lq", "Lr"],
-                         ["Xplus", "A", "B", "g", "Gx", "Gf", "H", "q"])
-    lib = compile_functions([stages, terminal], name)
+                         ["Xplus", "g", "Gx", "Gf", "H", "q"])
+    functions = [stages, terminal]
+    for n in sorted({nodes, subset_size(nodes, refresh)}):
+        mapped = sens.map(f"{name}_sens{n}_map", "serial", n, [2, 3], [])
+        args = mapped.mx_in()
+        functions.append(ca.Function(f"{name}_sensitivities{n}", args, mapped.call(args),
+                                     ["X", "F", "p", "h"], ["A", "B"]))
+    lib = compile_functions(functions, name)
     if lib is not None:
-        stages, terminal = lib[stages.name()], lib[terminal.name()]
-    return Horizon(stages, terminal, labels, path.constants, nx, nf, nz, int(r.shape[0]),
-                   lib is not None)
+        functions = [lib[fn.name()] for fn in functions]
+    sensitivities = {int(fn.name().rsplit("sensitivities", 1)[1]): fn for fn in functions[2:]}
+    return Horizon(functions[0], functions[1], sensitivities, labels, path.constants, nx, nf,
+                   nz, int(r.shape[0]), lib is not None)

@@ -10,6 +10,12 @@ or :mod:`slungload.nmpc.qp`) and take its full step.  Two fallbacks, each counte
 - *kept*: that fails too (or gives a non-finite step); the shifted previous solution is kept
   as it is and its first input flown.
 
+Sensitivities: the node points move by a tenth of an interval per period, so a node's
+``A, B`` from ``refresh - 1`` periods ago differ from fresh ones by ``refresh - 1`` tenths of
+what the frozen Jacobian already neglects over a whole interval (:func:`~slungload.planning.
+dynamics.frozen_step_function`).  Each step recomputes node 0's (the new measurement) and
+every ``refresh``-th node's in turn, and keeps the rest; the first step computes all.
+
 Times per step are kept in three parts: the compiled model and Jacobian evaluation, the QP
 solve (HPIPM through CasADi's ``conic``) and the rest (shift, references, assembly, Python).
 """
@@ -22,7 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from slungload.nmpc.condensed import CondensedQP
-from slungload.nmpc.horizon import Horizon
+from slungload.nmpc.horizon import Horizon, refreshed
 from slungload.nmpc.qp import StageQP
 
 
@@ -58,13 +64,15 @@ class RealTimeIteration:
         ``Lq`` (nz x nz), ``Lr`` (4 per quadrotor) and ``Lp`` (nz x nz): residual scalings.
     quaternion_slots : sequence of int
         Where the model state holds quaternions.
+    refresh : int
+        Steps between two recomputations of a node's sensitivities (1: every step).
     """
 
     def __init__(self, horizon: Horizon, qp: CondensedQP | StageQP, params: np.ndarray,
                  interval: float,
                  rotor_bounds: tuple[np.ndarray, np.ndarray],
                  weights: tuple[np.ndarray, np.ndarray, np.ndarray],
-                 quaternion_slots: tuple[int, ...]):
+                 quaternion_slots: tuple[int, ...], refresh: int = 1):
         self.hz, self.qp = horizon, qp
         self.params = np.asarray(params, dtype=float)
         self.h = float(interval)
@@ -74,6 +82,10 @@ class RealTimeIteration:
         self.X: np.ndarray | None = None
         self.F: np.ndarray | None = None
         self.times = StepTimes()
+        self.refresh = int(refresh)
+        self.A: np.ndarray | None = None  # (N, nx, nx), (N, nx, nf): the kept sensitivities
+        self.B: np.ndarray | None = None
+        self.count = 0
 
     def start(self, X: np.ndarray, F: np.ndarray) -> None:
         """Set the first guess: node states ``(N+1, nx)`` and thrusts ``(N, nf)``."""
@@ -103,13 +115,22 @@ class RealTimeIteration:
         out = hz.stages(X[:-1].T, F.T, Xref[:-1].T, Uref.T, self.params, self.h,
                         hz.constants, self.Lq, self.Lr)
         Ht, qt = hz.terminal(X[-1], Xref[-1], self.Lp)
-        xplus, A, B, g, Gx, Gf, H, q = (np.asarray(o.full()) for o in out)
-        t_model = time.perf_counter() - t1
+        xplus, g, Gx, Gf, H, q = (np.asarray(o.full()) for o in out)
 
         def stacked(M: np.ndarray, cols: int) -> np.ndarray:
-            return M.reshape(M.shape[0], N, cols).transpose(1, 0, 2)
+            return M.reshape(M.shape[0], -1, cols).transpose(1, 0, 2)
 
-        parts = {"A": stacked(A, nx), "B": stacked(B, nf), "Gx": stacked(Gx, nx),
+        if self.A is None or self.refresh == 1:
+            A, B = hz.sensitivities[N](X[:-1].T, F.T, self.params, self.h)
+            self.A, self.B = stacked(np.asarray(A.full()), nx), stacked(np.asarray(B.full()), nf)
+        else:
+            nodes = refreshed(N, self.refresh, self.count)
+            A, B = hz.sensitivities[len(nodes)](X[nodes].T, F[nodes].T, self.params, self.h)
+            self.A[nodes] = stacked(np.asarray(A.full()), nx)
+            self.B[nodes] = stacked(np.asarray(B.full()), nf)
+        self.count += 1
+        t_model = time.perf_counter() - t1
+        parts = {"A": self.A, "B": self.B, "Gx": stacked(Gx, nx),
                  "Gf": stacked(Gf, nf), "H": stacked(H, nx + nf), "q": q.T,
                  "H_terminal": np.asarray(Ht.full()), "q_terminal": np.asarray(qt.full()).ravel()}
         defects = xplus.T - X[1:]

@@ -13,6 +13,8 @@ Every key, with its default:
     horizon = 1.0             # s of prediction
     nodes = 10                # shooting intervals over the horizon (2..60)
     substeps = 1              # RK4 steps per interval (1..8)
+    refresh = 2               # a node's sensitivities are recomputed every this many control
+                              # steps, in turn (1..4; node 0's every step; runtime/nmpc/rti.py)
     tension_min = 0.2         # N: least tension at both ends of every cable body
     separation_min = 0.5      # m: least distance between any two quadrotors' centres
     qp_solver = "hpipm"       # "hpipm": the sparse stage-wise QP, HPIPM's Riccati interior
@@ -40,7 +42,7 @@ from slungload.derive import validation as val
 from slungload.derive.errors import UserError
 from slungload.scenarios.flight_tables import _group_weights, _topology
 
-KEYS = {"model", "horizon", "nodes", "substeps", "tension_min", "separation_min",
+KEYS = {"model", "horizon", "nodes", "substeps", "refresh", "tension_min", "separation_min",
         "qp_solver", "qp_iterations", "parameters", "q", "r"}
 QP_SOLVERS = ("hpipm", "daqp")
 MAX_NODES = 60
@@ -56,6 +58,7 @@ class NMPCSettings:
     horizon: float = 1.0
     nodes: int = 10
     substeps: int = 1
+    refresh: int = 2
     tension_min: float = 0.2
     separation_min: float = 0.5
     qp_solver: str = "hpipm"
@@ -88,7 +91,8 @@ def parse(raw: Any, source: str) -> NMPCSettings:
     if "horizon" in table:
         out["horizon"] = val.number(table["horizon"], source, "nmpc.horizon", positive=True,
                                     maximum=MAX_HORIZON)
-    for key, hi in (("nodes", MAX_NODES), ("substeps", MAX_SUBSTEPS), ("qp_iterations", 500)):
+    for key, hi in (("nodes", MAX_NODES), ("substeps", MAX_SUBSTEPS), ("refresh", 4),
+                    ("qp_iterations", 500)):
         if key in table:
             out[key] = _count(table[key], 2 if key == "nodes" else 1, hi, source,
                               f"nmpc.{key}")

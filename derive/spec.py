@@ -12,7 +12,6 @@ import hashlib
 import json
 import math
 import re
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, replace
 from importlib import resources
@@ -22,6 +21,7 @@ from typing import Any
 from slungload.derive.errors import UserError
 from slungload.derive.table1 import DEFAULTS, STAR_ATTACH_RADIUS, G
 from slungload.derive.validation import number as _number
+from slungload.derive.validation import parse_toml as _parse_toml
 from slungload.derive.validation import shown as _short
 from slungload.derive.values import NAME_MAX, NAME_RE  # noqa: F401 - part of this module's API
 from slungload.derive.values import description as _description
@@ -250,11 +250,7 @@ def _load(text: str, segments: int | None) -> Formation:
                         "formation file is TOML text", source) from None
     except OSError as exc:
         raise UserError(f"cannot read the file: {exc.strerror}", source) from None
-    try:
-        raw = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"not valid TOML: {exc}", source) from None
-    return validate(raw, source, segments)
+    return validate(_parse_toml(text, source), source, segments)
 
 
 def star_spec(count: int) -> dict[str, Any]:

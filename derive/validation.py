@@ -20,8 +20,8 @@ from slungload.derive.errors import UserError
 
 _BARE = re.compile(r"[A-Za-z0-9_.-]+")
 
-__all__ = ["choice", "entry_of", "keys", "matrix_or_diagonal", "number", "quoted", "read_toml",
-           "require", "shown", "string", "table", "vector"]
+__all__ = ["choice", "entry_of", "keys", "matrix_or_diagonal", "number", "parse_toml", "quoted",
+           "read_toml", "require", "shown", "string", "table", "vector"]
 
 
 def read_toml(path: str | Path, source: str | None = None) -> dict[str, Any]:
@@ -61,10 +61,38 @@ def read_toml(path: str | Path, source: str | None = None) -> dict[str, Any]:
     except UnicodeDecodeError as exc:
         raise UserError(f"not a UTF-8 text file (bad byte at offset {exc.start})",
                         source) from None
+    return parse_toml(text, source)
+
+
+def parse_toml(text: str, source: str) -> dict[str, Any]:
+    """Parse TOML text; every way it can fail is one :class:`UserError` naming ``source``.
+
+    Parameters
+    ----------
+    text : str
+        The file's text.
+    source : str
+        How messages name the file.
+
+    Returns
+    -------
+    dict
+        The parsed table.
+
+    Raises
+    ------
+    UserError
+        When the text is not valid TOML, or nests arrays or tables too deeply for the parser
+        (``tomllib`` recurses once per level and would raise ``RecursionError``).
+
+    """
     try:
         return tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise UserError(f"not valid TOML: {exc}", source) from None
+    except RecursionError:
+        raise UserError("not a readable TOML file: arrays or tables are nested too deeply "
+                        "(hundreds of levels)", source) from None
 
 
 def quoted(key: str) -> str:

@@ -45,13 +45,13 @@ import copy
 import hashlib
 import json
 import math
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 from slungload.derive.errors import UserError
+from slungload.derive.validation import parse_toml
 from slungload.sweep import paths
 
 TOP = {"name", "description", "base", "samples", "seed", "seeds", "set", "axis"}
@@ -219,11 +219,9 @@ def load_sweep(path: str | Path) -> SweepSpec:
                             source)
         path = shipped
     try:
-        raw = tomllib.loads(path.read_text(encoding="utf-8"))
+        raw = parse_toml(path.read_text(encoding="utf-8"), source)
     except UnicodeDecodeError:
         raise UserError("not a UTF-8 text file", source) from None
-    except tomllib.TOMLDecodeError as exc:
-        raise UserError(f"not valid TOML: {exc}", source) from None
     default = path.name.removesuffix(".toml").removesuffix(".sweep")
     return parse_sweep(raw, source, path.parent, default)
 
@@ -279,9 +277,12 @@ def _read_base(base: str, folder: Path, source: str) -> tuple[Path, dict[str, An
                         f"{', '.join(builtin_flight_scenarios())}, or give a file relative to "
                         "the sweep file", source, "base")
     try:
-        return found, tomllib.loads(found.read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        return found, parse_toml(found.read_text(encoding="utf-8"), str(found))
+    except UnicodeDecodeError as exc:
         raise UserError(f"{found} is not a readable TOML file: {exc}", source, "base") from None
+    except UserError as exc:
+        raise UserError(f"{found} is not a readable TOML file: {exc.message}", source,
+                        "base") from None
 
 
 def _axes(value: Any, source: str, kind: str) -> tuple[Axis, ...]:

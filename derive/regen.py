@@ -24,6 +24,7 @@ from slungload.derive.spec import STAR_MAX, Formation, load_formation, shipped_n
 from slungload.derive.sympy_model import build_jvp_program, build_program
 from slungload.derive.toolchain import tool_versions
 from slungload.derive.topology import default_params, make_layout
+from slungload.feedback import stage
 from slungload.locations import SHIPPED_MODELS as GENERATED
 from slungload.locations import models_dir
 
@@ -37,8 +38,25 @@ def all_targets() -> list[str]:
     return shipped_names() + [f"star:{n}" for n in range(1, STAR_MAX + 1)] + list(SEGMENTED)
 
 
-def generate_files(formation: Formation) -> tuple[dict[str, str], dict[str, float]]:
+MODEL_PY_BYTES_PER_OP = 55
+"""Bytes of ``model.py`` per CasADi operation (inlined): 48 to 64 over the shipped models."""
+FOLDER_BYTES = (0.85e6, 122)
+"""A model folder's bytes: a fixed part and bytes per operation (within 10 % when shipped)."""
+
+
+def size_estimate(ops: int) -> str:
+    """What to expect of a model of ``ops`` CasADi operations: sizes of model.py and folder."""
+    model_py = MODEL_PY_BYTES_PER_OP * ops / 1e6
+    folder = (FOLDER_BYTES[0] + FOLDER_BYTES[1] * ops) / 1e6
+    return f"expect model.py of about {model_py:.2g} MB, {folder:.2g} MB in all"
+
+
+def generate_files(formation: Formation, progress: Callable[[str], None] | None = None
+                   ) -> tuple[dict[str, str], dict[str, float]]:
     """Derive and render every file of one topology in memory.
+
+    ``progress`` gets a line as each stage starts (spec, CasADi, SymPy, rendering), the second
+    with the size to expect, measured on the CasADi graph before the slow SymPy stage.
 
     Returns
     -------
@@ -47,21 +65,29 @@ def generate_files(formation: Formation) -> tuple[dict[str, str], dict[str, floa
     timings : dict
         Seconds spent per stage (derivation on each backend, rendering).
     """
+    say = progress or (lambda line: None)
     layout = make_layout(formation)
+    name = layout.name
+    say(f"{name}: spec of {len(layout.bodies)} bodies ({layout.nx} states, {layout.np} "
+        "parameters); building the CasADi graph")
     timings: dict[str, float] = {}
     t0 = time.perf_counter()
-    programs = {name: build_program(layout, name) for name in PYTHON_FUNCTIONS}
-    programs["rhs_jvp"] = build_jvp_program(layout)
-    timings["sympy"] = time.perf_counter() - t0
-    t0 = time.perf_counter()
     functions = casadi_model.casadi_functions(layout)
-    timings["casadi"] = time.perf_counter() - t0
     # Counted on the inlined graph: in the generated C a subroutine call stands for its body.
     op_counts: dict[str, dict[str, int]] = {
-        name: {"casadi": casadi_model.op_count(f)}
-        for name, f in casadi_model.casadi_functions(layout, inline=True).items()}
-    for name, prog in programs.items():
-        op_counts[name]["python"] = prog.op_count()
+        fname: {"casadi": casadi_model.op_count(f)}
+        for fname, f in casadi_model.casadi_functions(layout, inline=True).items()}
+    timings["casadi"] = time.perf_counter() - t0
+    ops = sum(c["casadi"] for c in op_counts.values())
+    say(f"{name}: CasADi graph of {ops} operations ({timings['casadi']:.1f} s); "
+        f"{size_estimate(ops)}; deriving with SymPy (the slow stage)")
+    t0 = time.perf_counter()
+    programs = {fname: build_program(layout, fname) for fname in PYTHON_FUNCTIONS}
+    programs["rhs_jvp"] = build_jvp_program(layout)
+    timings["sympy"] = time.perf_counter() - t0
+    for fname, prog in programs.items():
+        op_counts[fname]["python"] = prog.op_count()
+    say(f"{name}: SymPy done ({timings['sympy']:.1f} s); rendering Python, C and the document")
 
     t0 = time.perf_counter()
     env = render.environment()
@@ -97,6 +123,8 @@ def generate_files(formation: Formation) -> tuple[dict[str, str], dict[str, floa
         "op_counts": op_counts,
         "files": {n: hashlib.sha256(t.encode()).hexdigest() for n, t in sorted(files.items())},
     }
+    if source_path(formation) is not None:  # a user's file: which one, not only its name
+        lock["source_path"] = source_path(formation)
     files["model.lock.json"] = render.dumps(lock)
     timings["render"] = time.perf_counter() - t0
     return files, timings
@@ -152,23 +180,43 @@ def plan(targets: list[str], out: Path | None = None, models: Path | None = None
     return result
 
 
+def source_path(formation: Formation) -> str | None:
+    """The absolute path of a user's formation file; None for a shipped topology."""
+    src = formation.source
+    if "/" not in src and not src.endswith(".toml"):
+        return None
+    return str(Path(src).resolve())
+
+
 def _check_source(folder: Path, formation: Formation) -> None:
-    """Refuse to replace a folder holding a model from another file (or no model at all)."""
+    """Refuse to replace a folder holding a model from another file (or no model at all).
+
+    Files are told apart by their absolute path (a lock without one, from before it was
+    recorded, by file name): two files called ``mine.toml`` in different folders are two.
+    """
     previous = _lock_source(folder)
-    if previous not in (None, render._source(formation)):
-        what = "something that is not a model" if previous == "?" else (
-            f"a model derived from {previous!r}")
-        raise UserError(f"{folder} holds {what}; rename this formation or pass --force to "
-                        "replace it", formation.source, "name")
+    if previous is None:
+        return
+    if previous == "?":
+        what = "something that is not a model"
+    else:
+        name, path = previous
+        if name == render._source(formation) and path in (None, source_path(formation)):
+            return
+        what = f"a model derived from {name!r}" + (f" at {path}" if path else "")
+    raise UserError(f"{folder} holds {what}; rename this formation or pass --force to "
+                    "replace it", formation.source, "name")
 
 
-def _lock_source(folder: Path) -> str | None:
-    """The source recorded in ``folder``'s lock; ``"?"`` for a folder that is not a model."""
+def _lock_source(folder: Path) -> tuple[str, str | None] | str | None:
+    """The source (name, path) recorded in ``folder``'s lock; ``"?"`` if it is not a model."""
     if not folder.exists():
         return None
     try:
-        return str(json.loads((folder / "model.lock.json").read_text(encoding="utf-8"))["source"])
-    except (OSError, ValueError, KeyError, TypeError):
+        lock = json.loads((folder / "model.lock.json").read_text(encoding="utf-8"))
+        path = lock.get("source_path")
+        return str(lock["source"]), None if path is None else str(path)
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError):
         return "?"
 
 
@@ -212,7 +260,7 @@ def derive_targets(targets: list[str], root: Path | None = None, echo: bool = Tr
     touched: list[Path] = []
     try:
         for formation, dest in plan(targets, root, models, force, segments):
-            files, timings = generate_files(formation)
+            files, timings = generate_files(formation, stage if echo else None)
             if dest not in touched:
                 touched.append(dest)
             user_file = not (force or is_shipped_target(formation.source))

@@ -83,6 +83,7 @@ def write_model(folder: Path, files: dict[str, str],
         if check is not None:
             check(folder)
         staging = Path(tempfile.mkdtemp(prefix=f".{folder.name}.new-", dir=root))
+        staging.chmod(0o777 & ~_umask())  # mkdtemp makes it drwx------; a folder is as umask says
         old = root / f".{folder.name}.old-{staging.name.rsplit('-', 1)[-1]}"
         moved = False
         try:
@@ -112,6 +113,13 @@ def write_model(folder: Path, files: dict[str, str],
             raise
         if moved:
             shutil.rmtree(old, ignore_errors=True)
+
+
+def _umask() -> int:
+    """The process's umask (read by setting it and putting it straight back)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 def write_text_atomic(path: Path, text: str) -> None:

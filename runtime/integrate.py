@@ -32,6 +32,10 @@ MAX_FIXED_STEPS = 10_000_000
 MIN_ADAPTIVE_STEP = 1e-9
 MIN_AVERAGE_STEP = 1e-5
 MAX_ADAPTIVE_STEPS = 2_000_000
+MAX_ADAPTIVE_STEP = 1e-2
+"""The largest steps DOP853 takes on real formations [s]: with :data:`MAX_ADAPTIVE_STEPS`, the
+longest span an adaptive run can cover (:data:`MAX_ADAPTIVE_SPAN`), checked before it starts."""
+MAX_ADAPTIVE_SPAN = MAX_ADAPTIVE_STEPS * MAX_ADAPTIVE_STEP
 
 
 def adaptive_step_limit(span: float) -> int:

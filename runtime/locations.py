@@ -29,9 +29,14 @@ def models_dir() -> Path:
 
 
 def model_roots() -> list[Path]:
-    """Where :func:`find_model` looks, in order: shipped, ``./generated``, the models folder."""
+    """Where :func:`find_model` looks, in order: shipped, the models folder, ``./generated``.
+
+    A ``generated/`` folder in the working directory (a checkout, perhaps an untrusted one)
+    comes last, so it never shadows a model of the user's; whatever folder a model is found
+    in, :class:`slungload.model.core.Model` checks every file against its lock before use.
+    """
     roots: list[Path] = []
-    for root in (SHIPPED_MODELS, Path.cwd() / "generated", models_dir()):
+    for root in (SHIPPED_MODELS, models_dir(), Path.cwd() / "generated"):
         if root.resolve() not in [r.resolve() for r in roots]:
             roots.append(root)
     return roots

@@ -101,10 +101,18 @@ def test_wind_forces_are_drag_of_the_air_relative_velocity():
     assert c == pytest.approx(0.226, abs=0.001)
 
 
-def test_delay_line_returns_the_measurement_of_d_steps_ago():
-    history = [1.0, 1.0, 2.0, 2.0]  # d = 2 steps of 2 values, oldest first
-    out, history = env_law.delayed(history, [3.0, 3.0])
-    assert out == [1.0, 1.0] and history == [2.0, 2.0, 3.0, 3.0]
+@pytest.mark.parametrize("d", [1, 2, 5])
+def test_delay_line_gives_the_law_the_measurement_of_d_steps_ago(d):
+    fields = {"psi": (0, ()), env_law.sensed_field("q"): (1, (12,))}
+    line = env_law.DelayLine.of(fields, ["q"], d, [[-1.0] * 12])
+    assert line.ring.shape == (d, 12)  # d rows of 12: never d * 12 values shifted per step
+    memory = [0.0] * 13
+    seen = []
+    for k in range(12):
+        line.advance(k, memory)
+        seen.append(memory[1])  # what the law reads at step k
+        memory[1:] = [float(k)] * 12  # what it measured at step k
+    assert seen == [-1.0] * d + [float(k - d) for k in range(d, 12)]
 
 
 def test_ideal_environment_tables_fly_exactly_the_ideal_flight():

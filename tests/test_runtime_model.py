@@ -1,5 +1,8 @@
 """Runtime model loading: backend fallback, input checks, clear errors for bad names."""
 
+import hashlib
+import json
+
 import numpy as np
 import pytest
 
@@ -71,7 +74,7 @@ def test_edited_serialized_functions_are_refused(tmp_path):
     shutil.copytree(load_model("star1", "numpy").root / "star1", tmp_path / "star1")
     path = tmp_path / "star1" / "star1_casadi_functions.txt"
     path.write_text(path.read_text().replace("# Do NOT edit", "# Do not edit"))
-    with pytest.raises(UserError, match="does not match the hash in model.lock.json"):
+    with pytest.raises(UserError, match="does not match its SHA-256 in model.lock.json"):
         load_model("star1", "casadi", root=tmp_path)
 
 
@@ -81,7 +84,15 @@ def test_model_py_that_disagrees_with_its_lock_is_refused(tmp_path):
     shutil.copytree(load_model("star1", "numpy").root / "star1", tmp_path / "star1")
     path = tmp_path / "star1" / "model.py"
     path.write_text(path.read_text().replace('ROOT = "load"', 'ROOT = "quad1"'))
-    m = load_model("star1", "casadi", root=tmp_path)  # the casadi backend never reads model.py
+    for backend in ("numpy", "casadi"):  # every backend checks every file
+        with pytest.raises(UserError, match="model.py: does not match its SHA-256"):
+            load_model("star1", backend, root=tmp_path)
+    # With the lock's hash made to match, the slots are compared with the lock's spec.
+    lock_path = tmp_path / "star1" / "model.lock.json"
+    lock = json.loads(lock_path.read_text())
+    lock["files"]["model.py"] = hashlib.sha256(path.read_bytes()).hexdigest()
+    lock_path.write_text(json.dumps(lock))
+    m = load_model("star1", "casadi", root=tmp_path)  # the casadi backend never runs model.py
     assert m.layout.root == "load"
     with pytest.raises(UserError, match="does not lay out the slots"):
         load_model("star1", "numpy", root=tmp_path)

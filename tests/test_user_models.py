@@ -73,11 +73,15 @@ def test_models_option_and_search_order(tmp_path, monkeypatch):
     assert proc.returncode == 0, proc.stderr
     assert (tmp_path / "opt" / "mine" / "model.py").is_file()
     assert not (tmp_path / "env").exists()
-    # ./generated comes before the models folder.
+    # ./generated comes after the models folder: it never shadows a user's model.
     (tmp_path / "generated").mkdir()
     (tmp_path / "opt" / "mine").rename(tmp_path / "generated" / "mine")
     monkeypatch.chdir(tmp_path)
     assert locations.find_model("mine") == tmp_path / "generated"
+    monkeypatch.setenv(locations.MODELS_ENV, str(tmp_path / "opt"))
+    proc = _derive(_file(tmp_path, "mine"))
+    assert proc.returncode == 0, proc.stderr
+    assert locations.find_model("mine") == tmp_path / "opt"
     with pytest.raises(UserError, match="no generated model 'nothere' in"):
         locations.find_model("nothere")
     with pytest.raises(UserError, match="not a model name"):

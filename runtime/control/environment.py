@@ -101,13 +101,52 @@ def sensed(true: Sequence[Any], bias: Sequence[Any] | None,
     return out
 
 
-def delayed(history: Sequence[Any], now: Sequence[Any]) -> tuple[list[Any], list[Any]]:
-    """A delay line: the oldest entry out, ``now`` in; returns ``(oldest, new history)``.
+def sensed_field(quad: str) -> str:
+    """The law's memory field of ``quad``'s delayed measurement (12 values).
 
-    ``history`` holds ``d`` measurements of ``len(now)`` values each, oldest first.
+    The law reads there the measurement of ``latency_steps`` control steps ago and writes this
+    step's; the flight loop moves them through a :class:`DelayLine` in between, so the law (and
+    its generated C) holds one measurement per quadrotor whatever the latency.
     """
-    n = len(now)
-    return list(history[:n]), list(history[n:]) + list(now)
+    return f"{quad}.sensed"
+
+
+@dataclass
+class DelayLine:
+    """The sensors' delay line as a ring buffer, run by the flight loop around the law.
+
+    Attributes
+    ----------
+    slots : numpy.ndarray
+        Memory slots of every :func:`sensed_field`, quadrotor by quadrotor (int32).
+    ring : numpy.ndarray
+        ``(latency_steps, len(slots))``: the last ``latency_steps`` measurements; row
+        ``k % latency_steps`` is read before step ``k`` and holds step ``k - 1``'s after it.
+        ``loop.c`` runs the same ring in C (``tests/test_closed_loop.py`` checks they agree).
+    """
+
+    slots: np.ndarray
+    ring: np.ndarray
+
+    @classmethod
+    def of(cls, fields: dict[str, tuple[int, tuple[int, ...]]], quads: Sequence[str],
+           latency: int, first: Sequence[Sequence[float]]) -> DelayLine:
+        """The line of a law's memory ``fields``, filled with each quadrotor's ``first``."""
+        slots = [fields[sensed_field(q)][0] + j for q in quads for j in range(12)] if latency \
+            else []
+        row = np.concatenate([np.asarray(v, float) for v in first]) if latency else []
+        return cls(np.array(slots, dtype=np.int32), np.tile(row, (latency, 1)).reshape(
+            latency, len(slots)))
+
+    def advance(self, k: int, memory: list[float]) -> None:
+        """Before step ``k``: keep step ``k - 1``'s measurement, give the law step ``k - d``'s."""
+        d = len(self.ring)
+        if not d:
+            return
+        if k > 0:
+            self.ring[(k - 1) % d] = [memory[i] for i in self.slots]
+        for i, v in zip(self.slots, self.ring[k % d].tolist(), strict=True):
+            memory[i] = v
 
 
 def lagged_rotors(ops: Any, U: Sequence[Any], rpm: Sequence[Any], p: dict[str, Any],

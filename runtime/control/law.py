@@ -292,7 +292,7 @@ class FormationLaw:
             if env.noise:
                 self.table.add(f"{s.name}.noise", (12,))
             if env.latency_steps:
-                self.memory.add(f"{s.name}.sensor_history", (env.latency_steps, 12))
+                self.memory.add(environment.sensed_field(s.name), (12,))  # DelayLine
         for s in self.slots:
             if env.motor_alpha is not None:
                 self.memory.add(f"{s.name}.rpm", (4,))
@@ -363,10 +363,9 @@ class FormationLaw:
         truth = [measure(ops, s, x, pos, vel) for s in self.slots]
         for s, true in zip(self.slots, truth, strict=True):
             m = environment.sensed(true, bias, tab[f"{s.name}.noise"] if env.noise else None)
-            if env.latency_steps:
-                history = [v for past in mem[f"{s.name}.sensor_history"] for v in past]
-                m, history = environment.delayed(history, m)
-                memory_next.extend(history)
+            if env.latency_steps:  # the loop's DelayLine swaps in the measurement of d steps ago
+                memory_next.extend(m)
+                m = mem[environment.sensed_field(s.name)]
             measured.append(QuadMeasurement(*m))
         lead = measured[0]
         lead_rate, formation = self._formation(ops, measured, tab)

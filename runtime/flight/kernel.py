@@ -46,14 +46,15 @@ class FlightBuffers(ctypes.Structure):
 
     _fields_ = [(name, ctypes.c_int) for name in (
         "n_steps", "output_every", "substeps", "nx", "n_row", "n_memory", "n_log", "bad_step",
-        "n_ends", "n_springs", "needs_forces")
+        "n_ends", "n_springs", "needs_forces", "latency", "n_delay")
     ] + [("control_period", ctypes.c_double), ("plant_dt", ctypes.c_double)] + [
         (name, _D) for name in ("table", "plant_params", "law_params", "x", "u", "memory", "pos",
                                 "vel", "states", "log")
     ] + [(name, _I) for name in _PEAK_INTS] + [(name, _D) for name in _PEAK_DOUBLES] + [
         (name, _D) for name in ("forces",) + _PEAK_OUT] + [(name, _I) for name in _PEAK_STEPS
-    ] + [("rk4", ctypes.c_void_p), ("kinematics", ctypes.c_void_p),
-         ("joint_forces", ctypes.c_void_p)]
+    ] + [("delay_slots", _I), ("ring", _D)] + [
+        ("rk4", ctypes.c_void_p), ("kinematics", ctypes.c_void_p),
+        ("joint_forces", ctypes.c_void_p)]
 
 
 def law_function(law: FormationLaw, model: Model) -> Any:
@@ -119,8 +120,17 @@ def compiled_kernel(law: FormationLaw, model: Model) -> Callable[..., int] | Non
 
 
 def _write_source(source: str, name: str) -> Path:
+    """``source`` at ``<cache>/src/name``, rewritten unless the file holds exactly its bytes.
+
+    Compared as bytes: a cached copy with anything appended (even bytes that are not UTF-8)
+    is rewritten, and the library is then built from the source's own hash.
+    """
     path = cbuild.cache_dir() / "src" / name
-    if not path.exists() or path.read_text() != source:
+    try:
+        same = path.read_bytes() == source.encode()
+    except OSError:
+        same = False
+    if not same:
         write_text(path, source)
     return path
 
@@ -141,6 +151,7 @@ def fly(setup: FlightSetup, kernel: Callable[..., int],
     }
     arrays = {k: np.array(a, dtype=float, order="C") for k, a in arrays.items()}  # own copies
     peaks = PeakTracker.of(m, setup.params)
+    delay = setup.delay_line()  # the ring buffer loop.c runs, as the Python loop's DelayLine
     forces = np.zeros(3 * max(1, len(L.joints)))
     impl = m._impl
     jf = impl._aux("joint_forces") if peaks.needs_forces else None
@@ -153,7 +164,8 @@ def fly(setup: FlightSetup, kernel: Callable[..., int],
         n_steps=n, output_every=every, substeps=s.substeps, nx=L.nx, n_row=law.table.size,
         n_memory=law.memory.size, n_log=law.log.size, bad_step=-1, n_ends=len(peaks.names),
         n_springs=len(peaks.slider_names), needs_forces=peaks.needs_forces, control_period=h,
-        plant_dt=s.plant_dt,
+        plant_dt=s.plant_dt, latency=len(delay.ring), n_delay=len(delay.slots),
+        delay_slots=delay.slots.ctypes.data_as(_I), ring=delay.ring.ctypes.data_as(_D),
         rk4=ctypes.cast(impl.rk4_fn, ctypes.c_void_p),
         kinematics=ctypes.cast(impl.fn["kinematics"], ctypes.c_void_p),
         joint_forces=ctypes.cast(jf, ctypes.c_void_p) if jf is not None else None,

@@ -1,9 +1,11 @@
 /* The compiled flight loop. The control law is not written here: slungload/flight/kernel.py
  * generates it with CasADi from slungload/control/law.py (the same code the Python loop runs)
  * as slungload_law(), places that C above this text and compiles both into the model cache.
- * This file only sequences: sensors (the plant's kinematics), the law, the plant's RK4 one step
- * at a time, and after every step the tension and stretch extremes of slungload/flight/peaks.py
- * (track_peaks below mirrors PeakTracker.update; tests/test_peaks.py checks the two agree).
+ * This file only sequences: sensors (the plant's kinematics), the sensors' delay line (a ring
+ * buffer, delay() below mirrors DelayLine.advance of slungload/control/environment.py), the law,
+ * the plant's RK4 one step at a time, and after every step the tension and stretch extremes of
+ * slungload/flight/peaks.py (track_peaks below mirrors PeakTracker.update; tests/test_peaks.py
+ * checks the two agree).
  * Inputs of slungload_law: t, x, pos, vel, table row, memory, parameters;
  * outputs: u, next memory, log row. */
 #include <math.h>
@@ -18,10 +20,12 @@ typedef int (*slungload_force_fn)(const double *, const double *, const double *
 /* One flight's buffers and sizes; mirrored field for field by FlightBuffers in kernel.py.
  * bad_step: the first plant step whose state is not finite. The peak fields are those of
  * PeakTracker (peaks.py): per cable end its joint, quaternion slot, slider (-1: rigid) and sign;
- * per slider its stretch and rate slots, k and c; the extremes and the plant step of each. */
+ * per slider its stretch and rate slots, k and c; the extremes and the plant step of each.
+ * latency, n_delay, delay_slots, ring: the delay line (latency rows of n_delay measurements,
+ * whose memory slots are delay_slots); latency 0 for none. */
 typedef struct {
     int n_steps, output_every, substeps, nx, n_row, n_memory, n_log, bad_step;
-    int n_ends, n_springs, needs_forces;
+    int n_ends, n_springs, needs_forces, latency, n_delay;
     double control_period, plant_dt;
     const double *table, *plant_params, *law_params;
     double *x, *u, *memory, *pos, *vel, *states, *log;
@@ -29,6 +33,8 @@ typedef struct {
     const double *end_sign, *spring_k, *spring_c;
     double *forces, *t_min, *t_max, *s_min, *s_max;
     int *t_min_step, *t_max_step, *s_min_step, *s_max_step;
+    const int *delay_slots;
+    double *ring;
     slungload_rk4_fn rk4;
     slungload_kin_fn kinematics;
     slungload_force_fn joint_forces;
@@ -73,6 +79,18 @@ static int track_peaks(slungload_flight *f, int step) {
     return 0;
 }
 
+/* Before step k: keep step k - 1's measurement (in memory) in the ring and put there the one of
+ * step k - latency (row k % latency): one row each way, whatever the latency. */
+static void delay(slungload_flight *f, int k) {
+    const int d = f->latency;
+    if (k > 0) {
+        double *in = f->ring + (size_t)((k - 1) % d) * (size_t)f->n_delay;
+        for (int j = 0; j < f->n_delay; ++j) in[j] = f->memory[f->delay_slots[j]];
+    }
+    const double *out = f->ring + (size_t)(k % d) * (size_t)f->n_delay;
+    for (int j = 0; j < f->n_delay; ++j) f->memory[f->delay_slots[j]] = out[j];
+}
+
 /* Control steps k0..k1 (inclusive). Returns 0, 1 (a generated function failed), 2 (the state is
  * not finite after plant step f->bad_step) or 3 (out of memory). */
 int slungload_fly(slungload_flight *f, int k0, int k1) {
@@ -93,6 +111,7 @@ int slungload_fly(slungload_flight *f, int k0, int k1) {
             status = 1;
             break;
         }
+        if (f->latency > 0) delay(f, k);
         const double t = k * f->control_period;
         arg[0] = &t;
         arg[1] = f->x;

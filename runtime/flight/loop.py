@@ -99,6 +99,7 @@ def fly(setup: FlightSetup, progress: Callable[[float], None] | None = None
     p = law.parameters.unpack(law.parameter_values.tolist())
     table = setup.table.tolist()
     memory = setup.memory.tolist()
+    delay = setup.delay_line()
     states = np.empty((n // every + 1, setup.model.layout.nx))
     log = np.empty((n + 1, law.log.size))
     peaks = PeakTracker.of(setup.model, setup.params)
@@ -110,6 +111,7 @@ def fly(setup: FlightSetup, progress: Callable[[float], None] | None = None
             if progress is not None:
                 progress(k * h)
         pos, vel = plant.kinematics()
+        delay.advance(k, memory)
         u[:], memory, row = law.step(FLOAT, k * h, xs, pos, vel, table[k], memory, p)
         log[k] = row
         # Every plant step's state once, with the input applied from it on (as the samples):

@@ -16,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from slungload.control.environment import LawEnvironment
+from slungload.control.environment import DelayLine, LawEnvironment, sensed_field
 from slungload.control.law import (
     Controller,
     FormationLaw,
@@ -88,6 +88,8 @@ class FlightSetup:
     share_free : int
         Directions along which the hover share of the weight is not unique
         (:func:`slungload.hover.hover_share`); 0 when it is.
+    delay : DelayLine
+        The sensors' delay line before the first step (each flight runs a copy of it).
     """
 
     scenario: FlightScenario
@@ -101,6 +103,12 @@ class FlightSetup:
     memory: np.ndarray
     trim_residual: float
     share_free: int = 0
+    delay: DelayLine | None = None
+
+    def delay_line(self) -> DelayLine:
+        """A fresh copy of :attr:`delay` for one flight (the loop writes into its ring)."""
+        d = self.delay or DelayLine(np.zeros(0, np.int32), np.zeros((0, 0)))
+        return DelayLine(d.slots.copy(), d.ring.copy())
 
 
 def _lqt(setup: dict[str, Any]) -> Controller:
@@ -222,8 +230,9 @@ def prepare(scenario: FlightScenario, backend: str = "c",
     law = FormationLaw(slots, rotors, controller, s.guidance.gain, 1.0 / s.control_rate,
                        s.offset_frame == "leader", L.nu, env)
     table = _table(s, law, offsets)
-    return FlightSetup(s, m, p, x0, quads, offsets, law, table,
-                       _initial_memory(law, m, p, x0, quads), float(trim_residual), share_free)
+    memory, delay = _initial_memory(law, m, p, x0, quads)
+    return FlightSetup(s, m, p, x0, quads, offsets, law, table, memory, float(trim_residual),
+                       share_free, delay)
 
 
 def law_environment(s: FlightScenario, model: Model, params: np.ndarray) -> LawEnvironment:
@@ -266,21 +275,24 @@ _WARNED_SHAPES: set[tuple[str, float, float]] = set()
 
 
 def _initial_memory(law: FormationLaw, model: Model, params: np.ndarray, x0: np.ndarray,
-                    quads: list[QuadSetup]) -> np.ndarray:
-    """The law's memory before the first step.
+                    quads: list[QuadSetup]) -> tuple[np.ndarray, DelayLine]:
+    """The law's memory before the first step, and the sensors' delay line.
 
-    Follower heading references start at each follower's own heading; sensor delay lines hold
+    Follower heading references start at each follower's own heading; the delay line holds
     the initial measurement (bias included); rotors spin at their trim speed.
     """
-    values = {}
+    values, first = {}, []
     pos, vel = (a.ravel().tolist() for a in model.kinematics(x0, params))
     bias = law.env.bias
     for sl, q in zip(law.slots, quads, strict=True):
         now = np.array(measure(FLOAT, sl, x0.tolist(), pos, vel)) + bias
         values[f"{q.name}.psi_ref"] = quat_to_euler(x0[sl.quaternion:sl.quaternion + 4])[2]
-        values[f"{q.name}.sensor_history"] = np.tile(now, (law.env.latency_steps, 1))
+        values[sensed_field(q.name)] = now
         values[f"{q.name}.rpm"] = np.full(4, np.sqrt(q.trim / 4 / q.k_f))
-    return law.memory.pack({k: v for k, v in values.items() if k in law.memory.fields})
+        first.append(now)
+    delay = DelayLine.of(law.memory.fields, [sl.name for sl in law.slots],
+                         law.env.latency_steps, first)
+    return law.memory.pack({k: v for k, v in values.items() if k in law.memory.fields}), delay
 
 
 def _table(s: FlightScenario, law: FormationLaw, offsets: dict[str, np.ndarray]) -> np.ndarray:

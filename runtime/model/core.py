@@ -7,10 +7,9 @@ agree.  The model is immutable; states, inputs and parameters are plain NumPy ve
 from __future__ import annotations
 
 import ctypes
-import hashlib
 import importlib.util
-import json
 import sys
+import tempfile
 from functools import cache
 from pathlib import Path
 from types import ModuleType
@@ -24,6 +23,7 @@ from slungload.derive.toolchain import SCHEMA, serialized_functions_file, tool_v
 from slungload.derive.topology import Layout, make_layout
 from slungload.locations import SHIPPED_MODELS as GENERATED  # noqa: F401 - re-exported
 from slungload.locations import find_model
+from slungload.model import cbuild, integrity
 
 BACKENDS = ("numpy", "casadi", "c")
 _warned: set[str] = set()
@@ -46,30 +46,19 @@ def _warn_once(key: str, message: str) -> None:
         print(f"slungload: {message}", file=sys.stderr)
 
 
-def _read_lock(name: str, root: Path) -> dict[str, Any]:
-    path = root / name / "model.lock.json"
-    if not path.is_file():
-        raise UserError(f"no generated model {name!r} in {root}; run `slungload derive {name}` "
-                        "(or star:N) first", name)
-    lock = json.loads(path.read_text(encoding="utf-8"))
-    if lock.get("schema") != SCHEMA:
-        raise UserError(f"generated with schema {lock.get('schema')}, this slungload reads "
-                        f"schema {SCHEMA}; regenerate with `slungload derive --all`", str(path))
-    return lock
-
-
 @cache
-def _module(name: str, root: Path) -> ModuleType:
+def _module(name: str, root: Path, digest: str) -> ModuleType:
+    """``model.py`` executed from the bytes that match ``digest`` (its hash in the lock)."""
     path = root / name / "model.py"
-    if not path.is_file():
-        raise UserError(f"no generated model {name!r} in {root}; run `slungload derive {name}` "
-                        "(or star:N) first", name)
+    code = compile(integrity.verified_bytes(path.parent, path.name, {"files": {path.name: digest}}),
+                   str(path), "exec")
     spec = importlib.util.spec_from_file_location(f"slungload_generated_{name}", path)
     module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    if module.SCHEMA != SCHEMA:
-        raise UserError(f"generated with schema {module.SCHEMA}, this slungload reads schema "
-                        f"{SCHEMA}; regenerate with `slungload derive --all`", str(path))
+    exec(code, module.__dict__)  # the checked bytes, never the file read again
+    if getattr(module, "SCHEMA", None) != SCHEMA:
+        raise UserError(f"generated with schema {getattr(module, 'SCHEMA', None)}, this "
+                        f"slungload reads schema {SCHEMA}; regenerate with `slungload derive "
+                        "--all`", str(path))
     return module
 
 
@@ -112,22 +101,24 @@ class Model:
         if backend not in BACKENDS:
             raise UserError(f"unknown backend {backend!r}; choose one of {', '.join(BACKENDS)}")
         self.name = model_name(name)
-        # No root: the shipped models, then ./generated, then the user's models folder.
+        # No root: the shipped models, then the user's models folder, then ./generated.
         self.root = root = find_model(self.name) if root is None else root
-        self._lock = _read_lock(self.name, root)
-        self.layout: Layout = make_layout(validate(self._lock["spec"], str(self._lock_path)))
-        self.default_params = np.array(self._lock["default_params"], dtype=float)
+        folder = root / self.name
+        self._lock = lock = integrity.read_lock(folder)
+        formation = validate(lock["spec"], str(self._lock_path))
+        self.layout: Layout = make_layout(formation)
+        integrity.check_consistent(lock, formation, self.layout, folder)
+        integrity.check_files(folder, lock)  # every file, whichever backend reads which
+        self.default_params = np.array(lock["default_params"], dtype=float)
         self._py_module: ModuleType | None = None
         if backend == "numpy":
             self._py  # noqa: B018  (load now, so that a broken model.py fails at load time)
         self._check_tools()
         self._impl: Any = None
         if backend == "c":
-            from slungload.model.cbuild import CacheUnavailableError
-
             try:
                 self._impl = _CModel(self)
-            except (FileNotFoundError, CacheUnavailableError) as exc:
+            except (FileNotFoundError, cbuild.CacheUnavailableError) as exc:
                 _warn_once(type(exc).__name__, f"{exc}; using the casadi backend instead")
                 backend = "casadi"
         if backend == "casadi":
@@ -145,7 +136,7 @@ class Model:
         The casadi and c backends need it only for NumPy batches (``state.batch_kinematics``).
         """
         if self._py_module is None:
-            module = _module(self.name, self.root)
+            module = _module(self.name, self.root, self._lock["files"].get("model.py", ""))
             _check_layout(self.layout, self.default_params, module, self._lock_path)
             self._py_module = module
         return self._py_module
@@ -270,9 +261,7 @@ class _CasadiModel:
 
     def __init__(self, model: Model):
         self.model = model
-        self.functions = _casadi_functions(model.root / model.name,
-                                           model._lock["files"].get(
-                                               serialized_functions_file(model.name)))
+        self.functions = casadi_functions(model)
         self._jacobian: Any = None  # built on first use
 
     def call(self, fname: str, *args: np.ndarray) -> list[np.ndarray]:
@@ -297,18 +286,22 @@ class _CasadiModel:
         return J[:, :L.nx], J[:, L.nx:]
 
 
+def casadi_functions(model: Model) -> dict[str, Any]:
+    """The model's serialized CasADi functions, hash-checked, their sizes checked by the lock."""
+    folder = model.root / model.name
+    name = serialized_functions_file(model.name)
+    functions = _casadi_functions(folder, model._lock["files"].get(name, ""))
+    integrity.check_signatures({k: integrity.casadi_signature(f) for k, f in functions.items()},
+                               model.layout, folder / name, model._lock)
+    return functions
+
+
 @cache
-def _casadi_functions(folder: Path, digest: str | None) -> dict[str, Any]:
+def _casadi_functions(folder: Path, digest: str) -> dict[str, Any]:
     import casadi as ca
 
-    path = folder / serialized_functions_file(folder.name)
-    if not path.is_file():
-        raise UserError(f"no serialized CasADi functions {path.name} in {folder}; regenerate "
-                        "with `slungload derive --all`", str(path))
-    text = path.read_text(encoding="utf-8")
-    if digest != hashlib.sha256(text.encode()).hexdigest():
-        raise UserError("does not match the hash in model.lock.json (edited or corrupted); "
-                        "regenerate with `slungload derive --all`", str(path))
+    name = serialized_functions_file(folder.name)
+    text = integrity.verified_bytes(folder, name, {"files": {name: digest}}).decode()
     functions = {}
     for line in text.splitlines():
         if line and not line.startswith("#"):  # the header says what generated the file
@@ -324,14 +317,11 @@ class _CModel:
     """The generated C, compiled into the cache and called through ctypes."""
 
     def __init__(self, model: Model):
-        from slungload.model import cbuild
-
         self.model = model
         folder = model.root / model.name
         n = model.name
         self.folder = folder
-        self.lib = cbuild.load_library(cbuild.build(
-            [folder / f"{n}_api.c", folder / f"{n}_casadi.c"], n))
+        self.lib = self._library("")
         self.aux: ctypes.CDLL | None = None  # compiled on first use
         L = model.layout
         self.sizes = {"x": L.nx, "u": L.nu, "p": L.np}
@@ -360,12 +350,21 @@ class _CModel:
     def _aux(self, fname: str) -> Any:
         """A function of the auxiliary library (Jacobians, mass matrix, joint forces)."""
         if self.aux is None:
-            from slungload.model import cbuild
-
-            n = self.model.name
-            self.aux = cbuild.load_library(cbuild.build(
-                [self.folder / f"{n}_api_aux.c", self.folder / f"{n}_casadi_aux.c"], f"{n}_aux"))
+            self.aux = self._library("_aux")
         return getattr(self.aux, f"{self.model.name}_api_{fname}")
+
+    def _library(self, part: str) -> ctypes.CDLL:
+        """Compile (or find in the cache) the checked C of ``part`` and check its sizes."""
+        m, n = self.model, self.model.name
+        with tempfile.TemporaryDirectory(prefix="slungload-src-") as tmp:
+            sources = integrity.stage_sources(self.folder, m._lock,
+                                              [f"{n}_api{part}.c", f"{n}_casadi{part}.c"],
+                                              Path(tmp))
+            path = cbuild.build(sources, n + part)
+        lib = cbuild.load_library(path)
+        found = integrity.library_signatures(lib, n, part, integrity.PARTS[part])
+        integrity.check_signatures(found, m.layout, path, m._lock)
+        return lib
 
     def call(self, fname: str, *args: np.ndarray) -> list[np.ndarray]:
         if fname not in self.fn:

@@ -26,9 +26,8 @@ import casadi as ca
 import numpy as np
 
 from slungload.control.rotors import mixer_matrix
-from slungload.derive.toolchain import serialized_functions_file
 from slungload.model import cbuild
-from slungload.model.core import Model, _casadi_functions
+from slungload.model.core import Model, casadi_functions
 
 
 def rotor_map(model: Model) -> np.ndarray:
@@ -57,9 +56,7 @@ class ModelFunctions:
     @classmethod
     def of(cls, model: Model) -> ModelFunctions:
         """The functions ``slungload derive`` serialized beside the model's C (hash-checked)."""
-        n = model.name
-        serial = _casadi_functions(model.root / n,
-                                   model._lock["files"].get(serialized_functions_file(n)))
+        serial = casadi_functions(model)
         return cls(serial["rhs"], serial["rhs_jvp"], serial["joint_forces"],
                    serial["kinematics"])
 

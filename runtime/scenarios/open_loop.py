@@ -29,8 +29,9 @@ A scenario file (TOML)::
 A formation file as ``topology`` (relative to the scenario file, else to the working folder) is
 matched by its spec hash: the shipped model when its lock records that hash, otherwise a model
 derived from the file into the cache (:func:`derived_models_dir`). Runs are bounded: RK4 steps
-(``integrate.MAX_FIXED_STEPS``), adaptive steps and step size, rows; ``summary.json`` is strict
-JSON, with ``null`` for a value that is not finite.
+(``integrate.MAX_FIXED_STEPS``), adaptive steps (up front: a duration beyond
+``integrate.MAX_ADAPTIVE_SPAN``) and step size, rows; ``summary.json`` is strict JSON, with
+``null`` for a value that is not finite.
 """
 
 from __future__ import annotations
@@ -52,6 +53,7 @@ from slungload.derive.errors import UserError
 from slungload.elastic import stretch_slots
 from slungload.feedback import Progress
 from slungload.model.core import BACKENDS, Model, load_model
+from slungload.model.integrity import intact
 from slungload.params import checked_params
 from slungload.stable_step import check_plant_step
 from slungload.state import make_state
@@ -128,6 +130,12 @@ def parse_scenario(raw: dict[str, Any], src: str) -> Scenario:
         raise UserError(f"step = {step:g} s needs {duration / step:.3g} RK4 steps, more than "
                         f"the limit {integrate.MAX_FIXED_STEPS:.3g}; choose a larger step", src,
                         "step")
+    if integrator == "adaptive" and duration > integrate.MAX_ADAPTIVE_SPAN:
+        # The step limit, up front (as a flight's plant steps): not after minutes of steps.
+        raise UserError(f"{duration:g} s needs more than the limit of "
+                        f"{integrate.MAX_ADAPTIVE_STEPS:.3g} adaptive steps (at most "
+                        f"{integrate.MAX_ADAPTIVE_STEP:g} s each: "
+                        f"{integrate.MAX_ADAPTIVE_SPAN:g} s); shorten the run", src, "duration")
     backend = val.choice(raw.get("backend", "c"), BACKENDS, src, "backend", "backend")
     params = {k: val.number(x, src, f"params.{val.quoted(k)}")
               for k, x in val.table(raw.get("params", {}), src, "params").items()}
@@ -285,7 +293,9 @@ def resolve_topology(topology: str, source: str) -> tuple[str, Path]:
         if _lock_hash(root / formation.name) == want:
             return formation.name, root
     root = derived_models_dir() / want
-    if _lock_hash(root / formation.name) != want:
+    # The compile cache is rebuilt, never trusted: a derived model with any file changed is
+    # derived again.
+    if _lock_hash(root / formation.name) != want or not intact(root / formation.name):
         from slungload.derive import regen
 
         print(f"slungload: deriving {path} (spec {want}) into {root}", file=sys.stderr)

@@ -62,7 +62,7 @@ def test_a_missing_or_unlisted_file_is_named(root, damage):
         lock = json.loads(lock_path.read_text())
         del lock["files"]["model.py"]
         lock_path.write_text(json.dumps(lock))
-        match = "model.py: not listed in model.lock.json"
+        match = "model.lock.json: files: does not list 'model.py': not the files derive"
     with pytest.raises(UserError, match=match):
         load_model("star1", "casadi", root=root)
 
@@ -213,3 +213,15 @@ def test_same_name_in_another_folder_is_not_replaced_and_folders_follow_the_umas
     regen.derive_targets([str(first)], echo=False, models=models)  # its own file: fine
     regen.derive_targets([str(second)], echo=False, models=models, force=True)
     assert load_model("twin", "casadi", root=models).body_spec("quad1")["mass"] == 0.7
+
+
+@pytest.mark.parametrize("name", ["model.lock.json", "star1_casadi.c"])
+def test_a_fifo_or_folder_in_place_of_a_file_is_named_not_read(root, name):
+    path = root / "star1" / name
+    path.unlink()
+    if name.endswith(".json"):
+        path.mkdir()
+    else:
+        os.mkfifo(path)  # reading it would block forever
+    with pytest.raises(UserError, match=f"{name}: not a regular file"):
+        load_model("star1", "casadi", root=root)

@@ -219,10 +219,10 @@ def test_a_fault_at_any_rename_loses_nothing(tmp_path, monkeypatch, sticky):
 def test_manifest_is_written_for_the_targets_that_succeeded(tmp_path, monkeypatch):
     real = regen.generate_files
 
-    def fail_second(formation):
+    def fail_second(formation, progress=None):
         if formation.name == "star2":
             raise RuntimeError("injected")
-        return real(formation)
+        return real(formation, progress)
 
     monkeypatch.setattr(regen, "generate_files", fail_second)
     with pytest.raises(RuntimeError):

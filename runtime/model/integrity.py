@@ -27,6 +27,8 @@ from slungload.derive.toolchain import SCHEMA
 from slungload.derive.topology import Layout, default_params
 
 LOCK = "model.lock.json"
+DOCUMENT = "equations.md"
+"""The one generated file the runtime never reads (so it is not checked)."""
 _SHA256 = re.compile(r"[0-9a-f]{64}")
 _LOCK_KEYS = {"name": str, "source": str, "spec": dict, "spec_hash": str, "tools": dict,
               "default_params": list, "files": dict}
@@ -54,6 +56,8 @@ def read_lock(folder: Path) -> dict[str, Any]:
         or lacks an entry or has one of the wrong type; the message names the lock file.
     """
     path = folder / LOCK
+    if path.exists() and not path.is_file():  # a FIFO would block the read forever
+        raise UserError(f"not a regular file; {_fix()}", str(path))
     try:
         lock = json.loads(path.read_bytes().decode("utf-8"))
     except FileNotFoundError:
@@ -81,6 +85,12 @@ def read_lock(folder: Path) -> dict[str, Any]:
                                                        _SHA256.fullmatch(h))]
     if bad or any("/" in n or n.startswith(".") for n in lock["files"]):
         raise UserError(f"file hashes are not SHA-256 digests of files in the folder; "
+                        f"{_fix(lock)}", str(path), "files")
+    listed, wanted = set(lock["files"]) - {DOCUMENT}, set(runtime_files(folder.name))
+    if listed != wanted:
+        odd = sorted(wanted - listed)[:3] or sorted(listed - wanted)[:3]
+        raise UserError(f"{'does not list' if wanted - listed else 'lists'} "
+                        f"{', '.join(map(repr, odd))}: not the files derive generates; "
                         f"{_fix(lock)}", str(path), "files")
     values = lock["default_params"]
     if not all(isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v)
@@ -119,6 +129,8 @@ def verified_bytes(folder: Path, name: str, lock: Mapping[str, Any]) -> bytes:
     if digest is None:
         raise UserError(f"not listed in {LOCK} (not a file derive generated); {_fix(lock)}",
                         str(path))
+    if path.exists() and not path.is_file():  # a FIFO would block the read forever
+        raise UserError(f"not a regular file; {_fix(lock)}", str(path))
     try:
         data = path.read_bytes()
     except FileNotFoundError:
@@ -140,12 +152,11 @@ def runtime_files(name: str) -> list[str]:
 
 
 def check_files(folder: Path, lock: Mapping[str, Any]) -> None:
-    """Check every file the runtime reads, and any other the lock lists but the document.
+    """Check every file the runtime reads against its hash, whichever backend will read it.
 
-    Each must be listed in the lock and match its hash, whichever backend will read it.
+    :func:`read_lock` has checked that the lock lists these and the document, no more.
     """
-    listed = [n for n in lock["files"] if not n.endswith(".md")]
-    for name in sorted(set(runtime_files(folder.name)) | set(listed)):
+    for name in runtime_files(folder.name):
         verified_bytes(folder, name, lock)
 
 

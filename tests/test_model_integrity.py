@@ -23,6 +23,7 @@ from slungload.derive.topology import default_params
 from slungload.flight import kernel
 from slungload.model import integrity
 from slungload.model.core import BACKENDS, load_model
+from slungload.scenarios.open_loop import resolve_topology
 
 FILES = ["model.py", "star1_api.c", "star1_api.h", "star1_casadi.c", "star1_casadi_aux.h",
          "star1_api_aux.c", "star1_casadi_functions.txt"]
@@ -225,3 +226,18 @@ def test_a_fifo_or_folder_in_place_of_a_file_is_named_not_read(root, name):
         os.mkfifo(path)  # reading it would block forever
     with pytest.raises(UserError, match=f"{name}: not a regular file"):
         load_model("star1", "casadi", root=root)
+
+
+@pytest.mark.slow
+def test_a_derived_model_in_the_compile_cache_with_a_file_changed_is_derived_again(tmp_path,
+                                                                                   monkeypatch):
+    monkeypatch.setenv("SLUNGLOAD_CACHE", str(tmp_path / "cache"))
+    formation = tmp_path / "twin.toml"
+    formation.write_text(FORMATION.format(mass="mass = 0.61"))
+    name, root = resolve_topology(str(formation), str(tmp_path / "flight.toml"))
+    model_py = root / name / "model.py"
+    good = model_py.read_bytes()
+    model_py.write_bytes(good + b"\n\xff\xfe import os\n")
+    assert resolve_topology(str(formation), str(tmp_path / "flight.toml")) == (name, root)
+    assert model_py.read_bytes() == good  # rebuilt, not refused: the cache is ours to redo
+    assert load_model(name, "casadi", root=root).body_spec("quad1")["mass"] == 0.61

@@ -46,7 +46,6 @@ import hashlib
 import json
 import math
 import os
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -54,6 +53,7 @@ from typing import Any
 
 from slungload.derive import validation as val
 from slungload.derive.errors import UserError
+from slungload.derive.validation import parse_toml
 from slungload.sweep import paths
 
 TOP = {"name", "description", "base", "samples", "seed", "seeds", "set", "axis"}
@@ -276,9 +276,13 @@ def _read_base(base: str, folder: Path, source: str) -> tuple[Path, dict[str, An
                         f"{', '.join(builtin_flight_scenarios())}, or give a file relative to "
                         "the sweep file", source, "base")
     try:
-        return found, tomllib.loads(found.read_text(encoding="utf-8").removeprefix(val.BOM))
-    except (UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        return found, parse_toml(found.read_text(encoding="utf-8").removeprefix(val.BOM),
+                                 str(found))
+    except UnicodeDecodeError as exc:
         raise UserError(f"{found} is not a readable TOML file: {exc}", source, "base") from None
+    except UserError as exc:
+        raise UserError(f"{found} is not a readable TOML file: {exc.message}", source,
+                        "base") from None
 
 
 def _axes(value: Any, source: str, kind: str) -> tuple[Axis, ...]:

@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from slungload.derive import validation as val
+from slungload.derive.errors import UserError
 from slungload.flight.setup import prepare
 from slungload.flight.simulate import simulate
 from slungload.scenarios import flight as fl
@@ -68,3 +69,13 @@ def test_the_nmpc_knows_only_its_own_parameters():
     s = _cut("paper-two-quad-nmpc", 0.5, nmpc={"parameters": {"load.mass": 0.3}})
     assert prepare(s, "c").law.controller.rti.params[names.index("load.mass")] == 0.3
     assert np.isfinite(c.K_hover).all()
+
+
+def test_a_terminal_lqr_without_solution_names_the_nodes():
+    # three_quad_k4's hover has no discrete LQR over 0.1 s intervals (its short links swing
+    # fast); the message says to use shorter ones, and 0.05 s works (the bench flies it).
+    raw = _cut("harsh-step-three-quad-k4", 0.1, controller="nmpc",
+               nmpc={"model": "three_quad_k4", "nodes": 10})
+    with pytest.raises(UserError, match="more nodes") as err:
+        prepare(raw, "c")
+    assert err.value.entry == "nmpc.nodes"

@@ -6,7 +6,8 @@ control step's wall time, split into the compiled stages (model, sensitivities, 
 and cost Jacobians), the QP solve and the rest (shift, references, condensing or assembly,
 Python).  The cases: two_quad (paper-two-quad-nmpc), three_quad (harsh-step-three-quad-nmpc,
 whose north step makes the horizon work) and three_quad_k4 (the same step with 4-link cables,
-the NMPC on that model), each with both QP forms (DAQP condensed, HPIPM sparse).
+the NMPC on that model, 20 nodes of 0.05 s), each with both QP forms (HPIPM sparse, DAQP
+condensed).
 
 Rows give the median over the steps with the minimum and maximum, and the 99th percentile in
 the note; the targets of issue 17 are checked on the default solver.  The load average at
@@ -29,26 +30,26 @@ from slungload.scenarios.flight import SCENARIO_DIR
 SECTION = "nmpc"
 SECONDS = 1.5
 """Flown per case: the hover, then the north step at 1 s (the horizon sees it from 0 s)."""
-CASES = (("two_quad", "paper-two-quad-nmpc", None),
-         ("three_quad", "harsh-step-three-quad-nmpc", None),
-         ("three_quad_k4", "harsh-step-three-quad-k4", "three_quad_k4"))
+CASES = (("two_quad", "paper-two-quad-nmpc", {}),
+         ("three_quad", "harsh-step-three-quad-nmpc", {}),
+         # 4 links of 0.25 m: the hover LQR of the terminal cost needs 0.05 s intervals.
+         ("three_quad_k4", "harsh-step-three-quad-k4",
+          {"model": "three_quad_k4", "nodes": 20, "substeps": 2}))
 QUICK = CASES[:2]
 SOLVERS = ("hpipm", "daqp")
 TARGETS = {"two_quad": (5.0e-3, 10.0e-3), "three_quad": (15.0e-3, None)}
 """Issue 17's targets: median per step [s] and 99th percentile [s] (None: no target)."""
 
 
-def scenario(base: str, model: str | None, solver: str, seconds: float = SECONDS) -> Any:
+def scenario(base: str, settings: dict[str, Any], solver: str,
+             seconds: float = SECONDS) -> Any:
     """A shipped flight cut to ``seconds``, flown by the NMPC with ``solver``."""
     path = str(SCENARIO_DIR / f"{base}.toml")
     raw = val.read_toml(path)
     raw["simulation"]["duration"] = seconds
     raw["controller"] = "nmpc"
     raw.pop("compare", None)
-    table = raw.setdefault("nmpc", {})
-    table["qp_solver"] = solver
-    if model is not None:
-        table["model"] = model
+    raw.setdefault("nmpc", {}).update({**settings, "qp_solver": solver})
     return fl.validate(raw, path)
 
 
@@ -59,11 +60,11 @@ def _p99(v: np.ndarray) -> str:
 def nmpc_rows(table: Table, cases: tuple = CASES, say: Any = None) -> dict[str, Any]:
     """Add the rows of every case and solver; return the results by (topology, solver)."""
     out: dict[Any, Any] = {}
-    for name, base, model in cases:
+    for name, base, settings in cases:
         for solver in SOLVERS:
             if say is not None:
                 say(f"NMPC: {name} ({base}), {solver}, {SECONDS:g} s flown")
-            setup = prepare(scenario(base, model, solver), "c")
+            setup = prepare(scenario(base, settings, solver), "c")
             fly(setup)
             controller = setup.law.controller
             ctl, t = controller.summary(), controller.rti.times

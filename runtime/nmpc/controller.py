@@ -105,7 +105,14 @@ class NMPCController:
         self.u_hover = self.trim.u[rotor]
         Q, R = weight_matrices(model, s.q, s.r)
         A_h, B_h = expm_step(model, self.trim.x, self.trim.u, params, self.h, rotor)
-        P, self.K_hover, V, U = hover_terminal(A_h, B_h, Q, R, self.h)
+        try:
+            P, self.K_hover, V, U = hover_terminal(A_h, B_h, Q, R, self.h)
+        except (ValueError, np.linalg.LinAlgError) as exc:
+            # Measured on three_quad_k4: no DARE solution at 0.1 s intervals, one at 0.05 s.
+            raise UserError(f"the hover LQR of {model.name} over intervals of {self.h:g} s, the "
+                            f"NMPC's terminal cost, has no solution ({exc}); use more nodes "
+                            "(shorter intervals) for this model", scenario.source,
+                            "nmpc.nodes") from None
         self.spins = spin_axes(model, U)
         Pi = V @ V.T
         self.Q, self.R, self.P = Pi @ Q @ Pi, R, P

@@ -31,8 +31,8 @@ ROWS = ("leader velocity RMS error", "largest formation error",
 
 def metrics(summary: dict[str, Any]) -> dict[str, str]:
     """The table's cells of one flight."""
-    errors = [v for f in summary.get("formation_error_m", {}).values()
-              for v in f.get("max_abs", {}).values()]
+    errors = [f["max_abs"][axis] for f in summary.get("formation_error_m", {}).values()
+              for axis in "xyz"]
     every = summary["cables"]["every_plant_step"]["cables"]
     least = min(c["min_tension_N"]["value"] for c in every.values())
     compression = sum(float(c.get("duration_s", 0.0))

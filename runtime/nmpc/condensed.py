@@ -18,6 +18,7 @@ from typing import Any
 import casadi as ca
 import numpy as np
 
+from slungload.nmpc.calls import Buffered
 from slungload.nmpc.qp import QPResult
 
 
@@ -35,6 +36,7 @@ class CondensedQP:
                                {"h": ca.Sparsity.dense(self.nv, self.nv),
                                 "a": ca.Sparsity.dense(N * ng, self.nv)},
                                {"error_on_fail": False, "daqp": {"iter_limit": 50 * iterations}})
+        self.call = Buffered(self.solver)
         self.last: tuple[np.ndarray, np.ndarray] | None = None
 
     def solve(self, parts: dict[str, np.ndarray], defects: np.ndarray, g: np.ndarray,
@@ -72,11 +74,10 @@ class CondensedQP:
         if not constrained:
             lower = np.full_like(lower, -np.inf)
         t0 = time.perf_counter()
-        out = self.solver(h=ca.DM(0.5 * (Hc + Hc.T)), g=gc, a=ca.DM(C.reshape(-1, nv)),
-                          lba=lower.ravel(), uba=np.inf, lbx=np.ravel(lbf), ubx=np.ravel(ubf))
+        v = self.call(0.5 * (Hc + Hc.T), gc, C.reshape(-1, nv), lower.ravel(), np.inf,
+                      np.ravel(lbf), np.ravel(ubf))[0].ravel()
         wall = time.perf_counter() - t0
-        stats = self.solver.stats()
-        v = np.asarray(out["x"]).ravel()
+        stats = self.call.stats()
         ok = bool(stats.get("success", False)) and bool(np.all(np.isfinite(v)))
         dX = (Gam @ v) + e if ok else np.zeros((N + 1, nx))
         self.last = (dX, v.reshape(N, nf))

@@ -132,6 +132,10 @@ class StageQP:
                 "error_on_fail": False, "print_problem": False, "inf": INFINITY,
                 "hpipm": {"iter_max": int(iterations), "mode": "balance", "warm_start": 0}}
         self.solver = ca.conic("nmpc_qp", "hpipm", {"h": self.H_sp, "a": self.A_sp}, opts)
+        # Called the ordinary way: through a function buffer (slungload.nmpc.calls) HPIPM
+        # returns its first solution again at every later call (measured on a 3-variable
+        # OCP; DAQP and qrqp do not), so its matrices go in as DM (about 4 ms per 25,000
+        # nonzeros on this machine, in "rest").
 
     def solve(self, parts: dict[str, np.ndarray], defects: np.ndarray, g: np.ndarray,
               lbf: np.ndarray, ubf: np.ndarray, constrained: bool = True) -> QPResult:

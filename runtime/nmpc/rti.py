@@ -27,6 +27,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from slungload.nmpc.calls import Buffered
 from slungload.nmpc.condensed import CondensedQP
 from slungload.nmpc.horizon import Horizon, refreshed
 from slungload.nmpc.qp import StageQP
@@ -86,6 +87,8 @@ class RealTimeIteration:
         self.A: np.ndarray | None = None  # (N, nx, nx), (N, nx, nf): the kept sensitivities
         self.B: np.ndarray | None = None
         self.count = 0
+        self._stages, self._terminal = Buffered(horizon.stages), Buffered(horizon.terminal)
+        self._sensitivities = {n: Buffered(f) for n, f in horizon.sensitivities.items()}
 
     def start(self, X: np.ndarray, F: np.ndarray) -> None:
         """Set the first guess: node states ``(N+1, nx)`` and thrusts ``(N, nf)``."""
@@ -112,27 +115,26 @@ class RealTimeIteration:
         X, F = self.X, self.F
         N, nx, nf = len(F), hz.nx, hz.nf
         t1 = time.perf_counter()
-        out = hz.stages(X[:-1].T, F.T, Xref[:-1].T, Uref.T, self.params, self.h,
-                        hz.constants, self.Lq, self.Lr)
-        Ht, qt = hz.terminal(X[-1], Xref[-1], self.Lp)
-        xplus, g, Gx, Gf, H, q = (np.asarray(o.full()) for o in out)
+        xplus, g, Gx, Gf, H, q = self._stages(X[:-1].T, F.T, Xref[:-1].T, Uref.T, self.params,
+                                              self.h, hz.constants, self.Lq, self.Lr)
+        Ht, qt = self._terminal(X[-1], Xref[-1], self.Lp)
 
         def stacked(M: np.ndarray, cols: int) -> np.ndarray:
             return M.reshape(M.shape[0], -1, cols).transpose(1, 0, 2)
 
         if self.A is None or self.refresh == 1:
-            A, B = hz.sensitivities[N](X[:-1].T, F.T, self.params, self.h)
-            self.A, self.B = stacked(np.asarray(A.full()), nx), stacked(np.asarray(B.full()), nf)
+            A, B = self._sensitivities[N](X[:-1].T, F.T, self.params, self.h)
+            self.A, self.B = stacked(A, nx), stacked(B, nf)
         else:
             nodes = refreshed(N, self.refresh, self.count)
-            A, B = hz.sensitivities[len(nodes)](X[nodes].T, F[nodes].T, self.params, self.h)
-            self.A[nodes] = stacked(np.asarray(A.full()), nx)
-            self.B[nodes] = stacked(np.asarray(B.full()), nf)
+            A, B = self._sensitivities[len(nodes)](X[nodes].T, F[nodes].T, self.params, self.h)
+            self.A[nodes] = stacked(A, nx)
+            self.B[nodes] = stacked(B, nf)
         self.count += 1
         t_model = time.perf_counter() - t1
         parts = {"A": self.A, "B": self.B, "Gx": stacked(Gx, nx),
                  "Gf": stacked(Gf, nf), "H": stacked(H, nx + nf), "q": q.T,
-                 "H_terminal": np.asarray(Ht.full()), "q_terminal": np.asarray(qt.full()).ravel()}
+                 "H_terminal": Ht, "q_terminal": qt.ravel()}
         defects = xplus.T - X[1:]
         lbf, ubf = self.lo - F, self.hi - F
         res = qp.solve(parts, defects, g.T, lbf, ubf)

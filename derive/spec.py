@@ -42,6 +42,14 @@ ALLOWED = {
 # link bodies make each cable (:mod:`slungload.derive.segments`); it reads back as it was.
 TOP_KEYS = {"name", "description", "g", "body", "joint", "segments"}
 BODY_MAX = 64
+MAX_SIZE = 1e6
+"""Largest mass [kg], length, attach coordinate, radius, arm [m], drag, torque ratio and
+thrust coefficient a spec may have: far beyond any formation, and small enough that the trim
+and the rotor limits (thrust ~ mass * g, rpm ~ sqrt(thrust)) stay finite."""
+MAX_SPRING = 1e12
+"""Largest cable stiffness [N/m] and damping [N s/m]."""
+MAX_G = 1e3
+"""Largest gravity [m/s^2] (100 g)."""
 STAR_MAX = 8
 
 
@@ -308,13 +316,13 @@ def _body(raw: Any, index: int, source: str) -> Body:
         raise UserError(f"unknown key(s) {', '.join(unknown)} for a {kind}; allowed: "
                         f"{', '.join(sorted(ALLOWED[kind]))}", source, entry)
     values = {**DEFAULTS[kind], **raw}
-    mass = _number(values["mass"], source, f"{entry}.mass")
+    mass = _number(values["mass"], source, f"{entry}.mass", maximum=MAX_SIZE)
     if mass <= 0:
         raise UserError(f"mass must be positive, got {mass}", source, f"{entry}.mass")
     inertia = _inertia(values["inertia"], source, f"{entry}.inertia")
     extra: dict[str, Any] = {}
     if kind == "cable":
-        length = _number(values["length"], source, f"{entry}.length")
+        length = _number(values["length"], source, f"{entry}.length", maximum=MAX_SIZE)
         if length <= 0:
             raise UserError(f"cable length must be positive, got {length}", source,
                             f"{entry}.length")
@@ -329,21 +337,22 @@ def _body(raw: Any, index: int, source: str) -> Body:
             raise UserError("'attach' must be a table of name = [x, y, z]", source,
                             f"{entry}.attach")
         _keys(points, source, f"{entry}.attach")
-        attach = {_name(k, source, f"{entry}.attach"): _vector(v, source, f"{entry}.attach.{k}")
+        attach = {_name(k, source, f"{entry}.attach"): _sized(v, source, f"{entry}.attach.{k}")
                   for k, v in points.items()}
     if kind == "quadrotor":
-        drag = _vector(values["drag"], source, f"{entry}.drag")
+        drag = _sized(values["drag"], source, f"{entry}.drag")
         if min(drag) < 0:
             raise UserError(f"drag coefficients must be >= 0, got {drag}", source,
                             f"{entry}.drag")
         extra["drag"] = drag
         for key in ("arm", "torque_ratio", "thrust_coefficient"):
-            extra[key] = _number(values[key], source, f"{entry}.{key}")
+            extra[key] = _number(values[key], source, f"{entry}.{key}", maximum=MAX_SIZE)
             if extra[key] <= 0:
                 raise UserError(f"{key} must be positive, got {extra[key]}", source,
                                 f"{entry}.{key}")
     if kind == "load":
-        extra["radius"] = _number(values["radius"], source, f"{entry}.radius")
+        extra["radius"] = _number(values["radius"], source, f"{entry}.radius",
+                                  maximum=MAX_SIZE)
         if extra["radius"] <= 0:
             raise UserError(f"radius (of the load's drag sphere) must be positive, got "
                             f"{extra['radius']}", source, f"{entry}.radius")
@@ -364,9 +373,19 @@ def _elastic(values: Mapping[str, Any], source: str, entry: str) -> dict[str, fl
                             "cable elastic", source, f"{entry}.damping")
         return {}
     out = {"stiffness": _number(values["stiffness"], source, f"{entry}.stiffness",
-                               positive=True)}
+                               positive=True, maximum=MAX_SPRING)}
     out["damping"] = _number(values.get("damping", 0.0), source, f"{entry}.damping",
-                            nonnegative=True)
+                            nonnegative=True, maximum=MAX_SPRING)
+    return out
+
+
+def _sized(value: Any, source: str, entry: str) -> tuple[float, float, float]:
+    """Three numbers, each within +-MAX_SIZE."""
+    out = _vector(value, source, entry)
+    for i, x in enumerate(out):
+        if abs(x) > MAX_SIZE:
+            raise UserError(f"must be within +-{MAX_SIZE:g}, got {x:g}", source,
+                            f"{entry}[{i}]")
     return out
 
 
@@ -406,7 +425,12 @@ def validate(raw: Mapping[str, Any], source: str, segments: int | None = None) -
             raise UserError(f"missing key {key!r}", source)
     name = _name(raw["name"], source, "name")
     description = _description(raw.get("description", ""), source)
-    g = _number(raw.get("g", G), source, "g")
+    # One rule for every entry point (formation files, [params], [parameters], --set, sweeps):
+    # NED, so g > 0 pulls down and a negative g would fly upward.
+    g = _number(raw.get("g", G), source, "g", maximum=MAX_G)
+    if g < 0:
+        raise UserError(f"gravity must not be negative (NED: g > 0 pulls down), got {g:g}",
+                        source, "g")
     if not isinstance(raw["body"], list) or not raw["body"]:
         raise UserError("expected a list of [[body]] tables", source, "body")
     if len(raw["body"]) > BODY_MAX:
@@ -456,13 +480,21 @@ def _chains(value: Any, bodies: Mapping[str, Body],
     if not isinstance(value, Mapping):
         raise UserError("expected a table of cable = [link bodies]", source, "segments")
     out = []
+    seen: dict[str, str] = {}
     for cable, links in value.items():
         entry = f"segments.{cable}"
         if not isinstance(links, list) or len(links) < 2:
             raise UserError("expected a list of at least two link bodies", source, entry)
-        for link in links:
-            if link not in bodies or bodies[link].kind != "cable":
-                raise UserError(f"{link!r} is not a cable body", source, entry)
+        if cable in bodies:
+            raise UserError(f"{cable!r} is a body; a chain is named after the cable it "
+                            "replaces", source, entry)
+        for i, link in enumerate(links):
+            if not isinstance(link, str) or link not in bodies or bodies[link].kind != "cable":
+                raise UserError(f"{_short(link)} is not a cable body", source, f"{entry}[{i}]")
+            if link in seen:
+                raise UserError(f"{link!r} is already a link of {seen[link]!r}: a cable body "
+                                "is a link of one chain, once", source, f"{entry}[{i}]")
+            seen[link] = str(cable)
         out.append((str(cable), tuple(links)))
     return tuple(out)
 

@@ -105,11 +105,11 @@ class Turbulence:
             B[-1, 0] = 1.0
             Ad = _transition(tau, dt, first_order=(k == 0))
             P = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
-            Lq = np.linalg.cholesky(P - Ad @ P @ Ad.T)
+            Lq = covariance_factor(P - Ad @ P @ Ad.T)
             # A stationary start x0, then the linear recursion evaluated with lfilter (no Python
             # per sample): y_i = C Ad^i x0 (the impulse response of (Ad, x0, C) one step on)
             # plus each noise channel through C (zI - Ad)^-1.
-            x0 = np.linalg.cholesky(P) @ rng.standard_normal(m)
+            x0 = covariance_factor(P) @ rng.standard_normal(m)
             e = rng.standard_normal((n, m)) @ Lq.T
             impulse = np.zeros(n + 1)
             impulse[0] = 1.0
@@ -120,6 +120,22 @@ class Turbulence:
                 y += signal.lfilter(b[0], a, e[:, j])
             out[:, k] = y * (s / math.sqrt(float(C @ P @ C)))  # output variance sigma^2
         return out
+
+
+def covariance_factor(M: np.ndarray) -> np.ndarray:
+    """A factor ``F`` with ``F @ F.T == M`` of a covariance that may be semi-definite.
+
+    Cholesky where it succeeds (so the seeded samples of every flight that flew before stay
+    bit for bit the same). A long correlation time over a short step (Dryden at 300 m with a
+    1 ms control period: ``P - Ad P Ad^T`` is ~1e-9 of ``P``) leaves a matrix that rounding
+    makes indefinite; then the symmetric eigendecomposition with the negative eigenvalues,
+    rounding noise, clipped to zero.
+    """
+    try:
+        return np.linalg.cholesky(M)
+    except np.linalg.LinAlgError:
+        w, V = np.linalg.eigh(0.5 * (M + M.T))
+        return V * np.sqrt(np.clip(w, 0.0, None))
 
 
 def _transition(tau: float, dt: float, first_order: bool) -> np.ndarray:

@@ -6,6 +6,7 @@ import argparse
 import importlib
 import os
 import sys
+import warnings
 
 from slungload import __version__, feedback
 from slungload.derive.errors import UserError
@@ -39,6 +40,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run the command line; user mistakes print one line and exit with status 2."""
     args = build_parser().parse_args(argv)
     feedback.set_quiet(args.quiet)
+    warnings.showwarning = feedback.warning_line
     try:
         return int(args.run(args) or 0)
     except UserError as exc:

@@ -159,8 +159,12 @@ class Aero:
         Raises
         ------
         UserError
-            When the sphere is lighter than the air (it would float).
+            When the sphere is lighter than the air (it would float), or its radius is not a
+            positive number (a model whose spec bypassed the formation check).
         """
+        if not 0.0 < radius < math.inf:
+            raise UserError(f"the load's drag sphere needs a positive radius, got {radius!r} "
+                            "(drag uses radius^2)", source, entry)
         density = mass / (4.0 / 3.0 * math.pi * radius ** 3)
         ratio = density / self.air_density
         if ratio >= DENSE_LOAD:

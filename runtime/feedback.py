@@ -7,8 +7,11 @@ terminal.
 
 from __future__ import annotations
 
+import re
 import sys
 import time
+from pathlib import Path
+from typing import Any
 
 _state = {"quiet": False}
 
@@ -60,3 +63,24 @@ class Progress:
         """End the bar."""
         if self.bar is not None:
             self.bar.close()
+
+
+_PACKAGE = re.compile(r"[/\\](?:site|dist)-packages[/\\]([^/\\]+)")
+
+
+def warning_line(message: Warning | str, category: type[Warning], filename: str,
+                 lineno: int, file: Any = None, line: str | None = None) -> None:
+    """Show a warning as one ``slungload: warning:`` line, without a path or a source line.
+
+    NumPy's and SciPy's ``RuntimeWarning`` (an overflow, a division by zero) would otherwise
+    print a site-packages path and the library's source line; this names the library only.
+    The command line (:func:`slungload.cli.main`) and the sweep's workers use it as
+    :data:`warnings.showwarning`.
+    """
+    found = _PACKAGE.search(filename)
+    origin = found.group(1).split(".")[0] if found else Path(filename).stem
+    text = " ".join(str(message).split())
+    hint = ("; a value is too large, too small or undefined for the numerics, so the results "
+            "may hold inf or NaN" if issubclass(category, RuntimeWarning) else "")
+    print(f"slungload: warning: {origin}: {text}{hint}", file=sys.stderr if file is None
+          else file)

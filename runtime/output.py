@@ -82,6 +82,38 @@ def write_csv(path: Path, columns: Mapping[str, Iterable[float]]) -> None:
     files.atomic_write(path, write)
 
 
+ECHOED = ("environment", "overrides")
+"""Summary entries that repeat the inputs (an ideal motor's rate limit is infinite)."""
+
+
+def non_finite(columns: Mapping[str, Iterable[float]], summary: Mapping[str, Any],
+               limit: int = 20) -> list[str]:
+    """Where a run's outputs hold NaN or an infinity, at most ``limit`` places.
+
+    Columns of ``trajectory.csv``, then ``summary.json`` entries (dotted; ``null`` there).
+
+    ``summary.json`` writes such a value as ``null``, so a run that lists any here must say
+    so (``slungload simulate`` fails with them); the entries in :data:`ECHOED` are skipped.
+    """
+    out = [name for name, values in columns.items()
+           if not np.isfinite(np.asarray(values, dtype=float)).all()]
+
+    def walk(value: Any, where: str) -> None:
+        if isinstance(value, Mapping):
+            for k, v in value.items():
+                if not (where == "" and k in ECHOED):
+                    walk(v, f"{where}.{k}" if where else str(k))
+        elif isinstance(value, list | tuple):
+            for i, v in enumerate(value):
+                walk(v, f"{where}[{i}]")
+        elif (isinstance(value, float | np.floating | np.ndarray)
+              and not np.isfinite(value).all()):
+            out.append(f"summary.json {where}")
+
+    walk(summary, "")
+    return out[:limit]
+
+
 def write_json(path: Path, data: Any) -> None:
     """Write strict JSON (NumPy values converted, NaN and infinities as null), atomically."""
     files.write_text(path, files.json_text(data))

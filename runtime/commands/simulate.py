@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -141,6 +142,11 @@ def run(args: argparse.Namespace) -> int:
         for name, value in summary_rows(summary):
             stage(f"{name}: {value}")
     print(f"wrote {args.out}/")
+    if summary.get("non_finite"):  # never exit 0 with NaN or inf in the outputs unsaid
+        print(f"slungload: error: {args.out}: the outputs hold NaN or infinite values (null in "
+              f"summary.json), in {', '.join(summary['non_finite'][:5])}; the run is not "
+              "usable (summary.json non_finite lists them)", file=sys.stderr)
+        return 1
     report = Path(args.out) / "report.md"
     stage(f"done in {time.perf_counter() - start:.1f} s"
           + (f"; open {report}" if report.is_file() else f"; results in {args.out}/"))

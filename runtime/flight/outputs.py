@@ -11,7 +11,7 @@ from slungload.flight.comparison import fly_comparison
 from slungload.flight.loop import FlightDivergedError
 from slungload.flight.result import FlightResult
 from slungload.flight.simulate import simulate
-from slungload.output import write_csv, write_json
+from slungload.output import non_finite, write_csv, write_json
 from slungload.report import markdown as report
 from slungload.scenarios.flight import FlightScenario, load_scenario
 from slungload.tension import compression_lines
@@ -29,6 +29,10 @@ def write_outputs(result: FlightResult, out_dir: Path, *, figures: bool = True,
     """
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
+    result.summary.pop("non_finite", None)
+    bad = non_finite(result.columns, result.summary)
+    if bad:  # summary.json says so; slungload simulate fails on it
+        result.summary["non_finite"] = bad
     write_csv(out_dir / "trajectory.csv", result.columns)
     write_json(out_dir / "summary.json", result.summary)
     written = ["trajectory.csv", "summary.json"]

@@ -174,11 +174,21 @@ def prepare(scenario: FlightScenario, backend: str = "c",
     p = m.param_vector(s.parameters)
     # Elastic cables: RK4 must resolve their stiffest spring mode, else the flight blows up.
     check_plant_step(m, p, s.plant_dt, s.source)
+    if not p[L.param_names.index("g")] > 0:
+        # The docs allow g >= 0 (an open-loop formation may float); a flight may not.
+        raise UserError("g = 0: a flight hovers against gravity (the trim, the rotor limits "
+                        "and the LQT design all linearise about it); give g > 0, or fly g = 0 "
+                        "open loop", s.source, "parameters.g")
     if s.rotors_from_model:
         # One limit for every rotor: twice the hover thrust of the most loaded quadrotor.
-        sized = RotorLimits.for_model(m, p, min_rpm=s.rotors.min_rpm)
+        sized = RotorLimits.for_model(m, p)
+        top = max(r.max_rpm for r in sized.values())
+        if not top > s.rotors.min_rpm:
+            raise UserError(f"min_rpm = {s.rotors.min_rpm:g} is not below the top speed of "
+                            f"this formation's rotors ({top:g} rpm, twice its hover thrust); "
+                            "lower it or give rotors.max_rpm", s.source, "rotors.min_rpm")
         s = replace(s, rotors=RotorLimits(min_rpm=s.rotors.min_rpm, k_f=s.rotors.k_f,
-                                          max_rpm=max(r.max_rpm for r in sized.values())))
+                                          max_rpm=top))
     # Elastic cables: already carrying the weight, in the least-norm share when it is not unique.
     if s.plan is None:
         x0, share_free = hover_share(m, p, s.load_position)

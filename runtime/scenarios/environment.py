@@ -62,6 +62,14 @@ from slungload.disturbances import (
 )
 
 TABLES = ("wind", "aero", "sensors", "motors")
+MAX_CHANNEL = 1e6
+"""Largest sensor bias or sigma (m, m/s, rad, rad/s), the bound of the positions: beyond it
+the formation's millimetres vanish in the sum (a bias cancels to exactly 0.0, a sigma of
+1e300 squares to infinity in the Lyapunov columns)."""
+MAX_WIND = 1e3
+"""Largest steady wind or gust component [m/s] (the leader's speed bound)."""
+MAX_TIME = 1e6
+"""Latest gust start and longest gust [s] (the bound of the leader's times)."""
 MAX_LATENCY_STEPS = 1000
 SEED_MAX = 2 ** 63 - 1
 
@@ -97,7 +105,7 @@ def _mean(raw: Any, source: str, altitude: Any) -> MeanWind:
     return MeanWind(
         v.number(w20, source, f"{e}.wind_speed_6m", nonnegative=True, maximum=MAX_W20),
         _altitude(t.get("altitude", altitude), source, f"{e}.altitude"),
-        v.number(t.get("from_deg", 0.0), source, f"{e}.from_deg", maximum=360.0))
+        _at_least(t.get("from_deg", 0.0), -360.0, source, f"{e}.from_deg", maximum=360.0))
 
 
 def _turbulence(raw: Any, source: str, mean: MeanWind | None) -> Turbulence:
@@ -128,7 +136,7 @@ def _turbulence(raw: Any, source: str, mean: MeanWind | None) -> Turbulence:
 
 def _wind(raw: Any, source: str) -> Wind:
     t = v.table(raw, source, "wind", {"steady", "mean", "turbulence", "gust"})
-    steady = v.vector(t.get("steady", [0.0, 0.0, 0.0]), 3, source, "wind.steady")
+    steady = _bounded(t.get("steady", [0.0, 0.0, 0.0]), MAX_WIND, source, "wind.steady")
     mean = None
     if "mean" in t:
         given: Any = 10.0
@@ -146,19 +154,29 @@ def _wind(raw: Any, source: str) -> Wind:
         g = v.table(g, source, e, {"start", "duration", "amplitude"})
         gusts.append(Gust(
             v.number(v.require(g, "start", source, e, "s"), source, f"{e}.start",
-                     nonnegative=True),
+                     nonnegative=True, maximum=MAX_TIME),
             v.number(v.require(g, "duration", source, e, "s"), source, f"{e}.duration",
-                     positive=True),
-            v.vector(v.require(g, "amplitude", source, e, "m/s, NED"), 3, source,
+                     positive=True, maximum=MAX_TIME),
+            _bounded(v.require(g, "amplitude", source, e, "m/s, NED"), MAX_WIND, source,
                      f"{e}.amplitude")))
     return Wind(steady, turbulence, tuple(gusts), mean)
+
+
+def _bounded(value: Any, limit: float, source: str, entry: str) -> tuple[float, ...]:
+    """Three numbers, each within ``+-limit``."""
+    vec = v.vector(value, 3, source, entry)
+    for i, x in enumerate(vec):
+        if abs(x) > limit:
+            raise UserError(f"must be within +-{limit:g}, got {x:g}", source,
+                            v.entry_of(entry, i))
+    return vec
 
 
 def _channels(raw: Any, source: str, entry: str, nonnegative: bool) -> dict[str, tuple]:
     t = v.table(raw, source, entry, Sensors.CHANNELS)
     out = {}
     for key, value in t.items():
-        vec = v.vector(value, 3, source, f"{entry}.{key}")
+        vec = _bounded(value, MAX_CHANNEL, source, f"{entry}.{key}")
         for i, x in enumerate(vec):
             if nonnegative and x < 0:
                 raise UserError(f"must not be negative, got {x:g}", source,

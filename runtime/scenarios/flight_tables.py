@@ -58,10 +58,16 @@ def _nonnegative(value: Any, source: str, entry: str) -> float:
 def _weight(value: Any, n: int, source: str, entry: str) -> np.ndarray:
     """``n`` numbers (a diagonal) or an ``n x n`` symmetric positive definite matrix."""
     M = np.array(val.matrix_or_diagonal(value, n, source, entry))
-    if not np.allclose(M, M.T) or np.any(np.linalg.eigvalsh(0.5 * (M + M.T)) <= 0):
+    # Every entry within the range first: beyond it M + M.T overflows and the eigenvalues
+    # below are NaN, which no comparison refuses.
+    big = float(np.abs(M).max())
+    if big > MAX_WEIGHT:
+        raise UserError(f"entries must lie within +-{MAX_WEIGHT:g} (beyond, the Riccati "
+                        f"equations lose all precision), got {big:g}", source, entry)
+    if not np.allclose(M, M.T) or not np.all(np.linalg.eigvalsh(0.5 * (M + M.T)) > 0):
         raise UserError(f"must be symmetric positive definite, got {M.tolist()}", source, entry)
     eig = np.linalg.eigvalsh(0.5 * (M + M.T))
-    if eig.min() < MIN_WEIGHT or eig.max() > MAX_WEIGHT:
+    if not (eig.min() >= MIN_WEIGHT and eig.max() <= MAX_WEIGHT):  # NaN-safe: NaN fails
         raise UserError(f"eigenvalues must lie in [{MIN_WEIGHT:g}, {MAX_WEIGHT:g}] (beyond, the "
                         f"Riccati equations lose all precision), got {eig.min():.3g} to "
                         f"{eig.max():.3g}", source, entry)

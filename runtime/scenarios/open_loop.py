@@ -385,5 +385,8 @@ def run_scenario(scenario: Scenario, out_dir: Path, progress: bool = True) -> di
     }
     if scenario.overrides:
         summary["overrides"] = scenario.overrides
+    bad = output.non_finite(cols, summary)
+    if bad:  # summary.json says so; slungload simulate fails on it
+        summary["non_finite"] = bad
     output.write_json(out_dir / "summary.json", summary)
     return summary

@@ -17,7 +17,7 @@ from typing import Any
 from slungload.derive.errors import UserError
 from slungload.sweep import executors, run, table
 from slungload.sweep.samples import Sample, plan
-from slungload.sweep.spec import Axis, SweepSpec
+from slungload.sweep.spec import Axis, SweepSpec, checked
 
 MANIFEST = "sweep.json"
 
@@ -93,13 +93,18 @@ def run_sweep(spec: SweepSpec, out_dir: Path, *, executor: executors.Executor | 
         if bar is not None:
             bar.update(1)
 
+    axes = [a.name for a in spec.axes]
     try:
         (executor or make_executor()).run(spec, todo, on_row)
+    except BaseException:
+        # Never lost: whatever stopped the sweep, the table of the runs that finished is
+        # written before the error goes on (a rerun then flies only the rest).
+        table.assemble(out_dir, samples, axes, run.metric_names(spec))
+        raise
     finally:
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - started
-    axes = [a.name for a in spec.axes]
     rows = table.assemble(out_dir, samples, axes, run.metric_names(spec))
     if report:
         from slungload.sweep import report as sweep_report
@@ -130,14 +135,21 @@ def _claim(out_dir: Path, spec: SweepSpec) -> None:
 def _read_manifest(out_dir: Path) -> SweepSpec:
     path = Path(out_dir) / MANIFEST
     try:
-        d = json.loads(path.read_text())
+        d = json.loads(path.read_text(encoding="utf-8"))
         d["axes"] = tuple(Axis(**{**a, "args": tuple(a["args"])}) for a in d["axes"])
-        d.pop("fingerprint", None)
+        stored = d.pop("fingerprint", None)
         d.setdefault("seeds", "shared")  # written before runs had seeds of their own
-        return SweepSpec(**d)
-    except (OSError, ValueError, TypeError, KeyError) as exc:
+        spec = SweepSpec(**d)
+        fingerprint = spec.fingerprint
+    except (OSError, ValueError, TypeError, KeyError, AttributeError) as exc:
         raise UserError(f"not a sweep output folder ({MANIFEST} unreadable: {exc})",
                         str(out_dir)) from None
+    checked(spec, str(path))
+    if stored != fingerprint:
+        raise UserError("edited since the sweep wrote it (its fingerprint does not match its "
+                        "content); run the sweep file again into a new --out folder",
+                        str(path))
+    return spec
 
 
 def load_output(out_dir: Path) -> tuple[SweepSpec, list[Sample]]:

@@ -11,11 +11,19 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import re
+import select
+import threading
+import time
+import warnings
 from collections.abc import Callable, Sequence
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from concurrent.futures.process import BrokenProcessPool
 from typing import Any, Protocol
 
+from slungload.derive.errors import UserError
+from slungload.derive.validation import shown
+from slungload.feedback import warning_line
 from slungload.sweep import run
 from slungload.sweep.samples import Sample
 from slungload.sweep.spec import SweepSpec
@@ -43,11 +51,53 @@ class InProcess:
 
 
 _SPEC: SweepSpec | None = None
+WATCH_PERIOD_S = 0.5
+"""How often a worker without pidfds checks that the sweep's main process is alive."""
 
 
-def _init(spec: SweepSpec) -> None:
+def _init(spec: SweepSpec, parent: int) -> None:
     global _SPEC
     _SPEC = spec
+    warnings.showwarning = warning_line
+    die_with(parent)
+
+
+def die_with(parent: int) -> threading.Thread:
+    """Exit this process as soon as process ``parent`` (the sweep's main process) ends.
+
+    A worker is a child of the fork server, not of the main process, so ``PR_SET_PDEATHSIG``
+    would tie it to the wrong process, and a killed main process (SIGKILL, SIGTERM) leaves
+    its workers blocked forever on queues they hold both ends of. A daemon thread waits on a
+    pidfd of ``parent`` (Linux 5.3+; else it polls every :data:`WATCH_PERIOD_S`) and ends the
+    process with ``os._exit``; with the workers gone the fork server and the resource tracker,
+    whose pipes they held, exit too.
+    """
+    try:
+        fd: int | None = os.pidfd_open(parent)
+    except (AttributeError, OSError):  # not Linux, an old kernel, or already gone
+        fd = None
+
+    def watch() -> None:
+        if fd is not None:
+            select.select([fd], [], [])
+        else:
+            while _alive(parent):
+                time.sleep(WATCH_PERIOD_S)
+        os._exit(1)
+
+    thread = threading.Thread(target=watch, name="slungload-die-with-parent", daemon=True)
+    thread.start()
+    return thread
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # alive, as another user
+        return True
+    return True
 
 
 def _fly_here(sample: Sample) -> dict[str, Any]:
@@ -99,7 +149,7 @@ class LocalProcesses:
         os.environ.update({k: v for k, v in ONE_THREAD.items() if saved[k] is None})
         try:
             pool = ProcessPoolExecutor(self.workers, _context(), initializer=_init,
-                                       initargs=(spec,))
+                                       initargs=(spec, os.getpid()))
             futures: dict[Future, Sample] = {pool.submit(_fly_here, s): s for s in todo}
         finally:
             for k, v in saved.items():
@@ -122,6 +172,32 @@ class LocalProcesses:
         return sorted(left, key=lambda s: s.index), why
 
 
+_ADDRESS = re.compile(r"(?:(?P<scheme>tcp|tls|ws|wss|ucx)://)?(?P<host>\[[0-9A-Fa-f:.]+\]|"
+                      r"[A-Za-z0-9](?:[A-Za-z0-9.-]*[A-Za-z0-9])?)(?::(?P<port>[0-9]{1,5}))?")
+
+
+def checked_address(address: str) -> str:
+    """A Dask scheduler address as written, checked before any connection is tried.
+
+    ``tcp://host:8786``, ``tls://host:8786``, ``ws://`` or ``wss://`` or ``ucx://`` with or
+    without a port, or ``host:port``; the host is a name or an IP address.
+
+    Raises
+    ------
+    UserError
+        For anything else (``--scheduler notanaddress``), at once: not after the 20 s a
+        connection attempt waits.
+    """
+    match = _ADDRESS.fullmatch(address.strip())
+    ok = match is not None and (match["scheme"] or match["port"])
+    if ok and match["port"]:
+        ok = 0 < int(match["port"]) < 65536
+    if not ok:
+        raise UserError(f"{shown(address)} is not a scheduler address; give tcp://HOST:PORT "
+                        "(e.g. tcp://10.0.0.5:8786) or HOST:PORT", entry="--scheduler")
+    return address.strip()
+
+
 def _fly_remote(spec: SweepSpec, sample: Sample) -> dict[str, Any]:
     return run.fly(spec, sample)
 
@@ -134,17 +210,15 @@ class Dask:
     """
 
     def __init__(self, address: str):
-        self.address = address
+        self.address = checked_address(address)
 
     def run(self, spec: SweepSpec, samples: Sequence[Sample], on_row: OnRow) -> None:
         """Submit every sample and collect the rows as they finish."""
         from distributed import Client, as_completed
 
-        from slungload.derive.errors import UserError
-
         try:
             client = Client(self.address, timeout="20s", set_as_default=False)
-        except (OSError, TimeoutError) as exc:
+        except (OSError, TimeoutError, ValueError) as exc:
             raise UserError(f"cannot reach the Dask scheduler {self.address}: {exc}",
                             entry="--scheduler") from None
         try:

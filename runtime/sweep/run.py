@@ -21,19 +21,9 @@ from pathlib import Path
 from typing import Any
 
 from slungload.derive.errors import UserError
+from slungload.sweep.columns import FLIGHT_METRICS, OPEN_LOOP_METRICS
 from slungload.sweep.samples import Sample
 from slungload.sweep.spec import SweepSpec
-
-FLIGHT_METRICS = (
-    "formation_error_x_m", "formation_error_y_m", "formation_error_z_m",
-    "formation_error_psi_deg", "peak_swing_deg", "peak_rock_deg", "peak_cable_tilt_deg",
-    "min_cable_tension_N", "saturated_s", "leader_velocity_rms_mps", "max_joint_residual_m",
-    "diverged", "diverged_at_s",
-)
-"""Metric columns of a flight row; formation errors are the largest over followers and steps."""
-OPEN_LOOP_METRICS = ("max_joint_residual_m", "energy_relative_drift", "diverged",
-                     "diverged_at_s")
-"""Metric columns of an open-loop row."""
 
 _MODELS: dict[tuple[str, str], Any] = {}
 

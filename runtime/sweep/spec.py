@@ -53,6 +53,7 @@ from typing import Any
 
 from slungload.derive.errors import UserError
 from slungload.sweep import paths
+from slungload.sweep.columns import MAX_RUNS, RESERVED, count, distribution, text
 
 TOP = {"name", "description", "base", "samples", "seed", "seeds", "set", "axis"}
 SEED_MODES = ("per_run", "shared")
@@ -63,8 +64,6 @@ SEED_PATHS = {("wind", "turbulence", "seed"): 0, ("sensors", "seed"): SENSOR_SEE
 TARGETS = ("parameter", "path", "shortcut")
 DISTRIBUTIONS = ("grid", "uniform", "normal", "lognormal", "choice")
 AXIS_KEYS = {"name", *TARGETS, *DISTRIBUTIONS}
-RESERVED = {"run_id", "status", "reason", "wall_s", "cpu_s", "worker", "index", "seed"}
-"""Columns of the results table that an axis name may not take (nor any metric's name)."""
 
 
 @dataclass(frozen=True)
@@ -235,16 +234,16 @@ def parse_sweep(raw: Mapping[str, Any], source: str, folder: Path,
         if key not in TOP:
             raise UserError(f"unknown key; allowed keys are {', '.join(sorted(TOP))}", source,
                             key)
-    name = _text(raw.get("name", default_name), source, "name")
-    description = _text(raw.get("description", "-"), source, "description")
+    name = text(raw.get("name", default_name), source, "name")
+    description = text(raw.get("description", "-"), source, "description")
     if "base" not in raw:
         raise UserError("missing; name a built-in flight (paper-two-quad) or a scenario file",
                         source, "base")
-    base = _text(raw["base"], source, "base")
+    base = text(raw["base"], source, "base")
     base_path, base_table = _read_base(base, folder, source)
     kind = "flight" if any(k in base_table for k in ("leader", "guidance")) else "open_loop"
-    samples = _count(raw.get("samples", 1), source, "samples", 1)
-    seed = _count(raw.get("seed", 0), source, "seed", 0)
+    samples = count(raw.get("samples", 1), source, "samples", 1)
+    seed = count(raw.get("seed", 0), source, "seed", 0)
     seeds = raw.get("seeds", "per_run")
     if seeds not in SEED_MODES:
         raise UserError(f"expected one of {', '.join(map(repr, SEED_MODES))}, got {seeds!r}",
@@ -258,6 +257,10 @@ def parse_sweep(raw: Mapping[str, Any], source: str, folder: Path,
     if description == "-":
         description = ""
     axes = _axes(raw.get("axis", []), source, kind)
+    runs = math.prod(len(a.args) for a in axes if not a.random) * samples
+    if runs > MAX_RUNS:
+        raise UserError(f"{runs:,} runs (grid points times samples) is more than the limit "
+                        f"{MAX_RUNS:,}; split the sweep", source, "samples")
     if samples > 1 and not any(a.random for a in axes):
         raise UserError(f"samples = {samples} needs a random axis (uniform, normal, lognormal "
                         "or choice); grids alone give each run once", source, "samples")
@@ -265,6 +268,29 @@ def parse_sweep(raw: Mapping[str, Any], source: str, folder: Path,
                      seed, axes, seeds)
     _check(spec)
     return spec
+
+
+def checked(spec: SweepSpec, source: str) -> None:
+    """Check a sweep read back from its ``sweep.json`` as a sweep file is checked.
+
+    Raises
+    ------
+    UserError
+        Naming ``source`` and the entry that no sweep file could have written.
+    """
+    for key, value in (("name", spec.name), ("base", spec.base), ("base_source",
+                                                                   spec.base_source)):
+        text(value, source, key)
+    count(spec.samples, source, "samples", 1)
+    count(spec.seed, source, "seed", 0)
+    if spec.seeds not in SEED_MODES or spec.base_kind not in ("flight", "open_loop"):
+        raise UserError("unknown seeds or base_kind", source, "seeds")
+    if not isinstance(spec.base_raw, dict):
+        raise UserError("expected a table", source, "base_raw")
+    raw = [{"name": a.name, a.kind: a.target, a.distribution: list(a.args)}
+           if a.kind in TARGETS and a.distribution in DISTRIBUTIONS else {"kind": a.kind}
+           for a in spec.axes]
+    _axes(raw, source, spec.base_kind)
 
 
 def _read_base(base: str, folder: Path, source: str) -> tuple[Path, dict[str, Any]]:
@@ -305,8 +331,8 @@ def _axes(value: Any, source: str, kind: str) -> tuple[Axis, ...]:
         given = item[tkind]
         if tkind == "parameter" and isinstance(given, list) and given:
             # Several parameters that take the same value (both cable lengths, say).
-            given = ",".join(_text(v, source, f"{where}[{j}]") for j, v in enumerate(given))
-        target = _text(given, source, where)
+            given = ",".join(text(v, source, f"{where}[{j}]") for j, v in enumerate(given))
+        target = text(given, source, where)
         if tkind == "path":
             try:
                 paths.parse(target)
@@ -323,8 +349,8 @@ def _axes(value: Any, source: str, kind: str) -> tuple[Axis, ...]:
             raise UserError(f"give exactly one of {', '.join(DISTRIBUTIONS)} (how to sweep)",
                             source, entry)
         dist = dists[0]
-        args = _distribution(dist, item[dist], source, f"{entry}.{dist}")
-        name = _text(item.get("name", target), source, f"{entry}.name")
+        args = distribution(dist, item[dist], source, f"{entry}.{dist}")
+        name = text(item.get("name", target), source, f"{entry}.name")
         if name in RESERVED or name in {a.name for a in out}:
             raise UserError(f"the column name {name!r} is taken; give the axis another name",
                             source, f"{entry}.name")
@@ -332,23 +358,6 @@ def _axes(value: Any, source: str, kind: str) -> tuple[Axis, ...]:
             raise UserError(f"{target!r} is swept twice", source, where)
         out.append(Axis(name, tkind, target, dist, args, entry))
     return tuple(out)
-
-
-def _distribution(dist: str, value: Any, source: str, entry: str) -> tuple[Any, ...]:
-    if dist in ("grid", "choice"):
-        if not isinstance(value, list) or not value:
-            raise UserError("expected a non-empty list of values", source, entry)
-        return tuple(value)
-    if not isinstance(value, list) or len(value) != 2:
-        raise UserError(f"expected two numbers, got {value!r}", source, entry)
-    a, b = (_finite(v, source, entry) for v in value)
-    if dist == "uniform" and not a < b:
-        raise UserError(f"expected [low, high] with low < high, got {value!r}", source, entry)
-    if dist == "normal" and b <= 0:
-        raise UserError(f"expected [mean, std] with std > 0, got {value!r}", source, entry)
-    if dist == "lognormal" and (a <= 0 or b <= 0):
-        raise UserError(f"expected [median, std of log] both > 0, got {value!r}", source, entry)
-    return (a, b)
 
 
 def _check(spec: SweepSpec) -> None:
@@ -375,21 +384,3 @@ def _check(spec: SweepSpec) -> None:
         except UserError as exc:
             raise UserError(f"the base rejects {axis.probe()!r} here: {exc}", spec.source,
                             where) from None
-
-
-def _text(value: Any, source: str, entry: str) -> str:
-    if not isinstance(value, str) or not value:
-        raise UserError(f"expected a non-empty string, got {value!r}", source, entry)
-    return value
-
-
-def _finite(value: Any, source: str, entry: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-        raise UserError(f"expected a finite number, got {value!r}", source, entry)
-    return float(value)
-
-
-def _count(value: Any, source: str, entry: str, low: int) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise UserError(f"expected a whole number >= {low}, got {value!r}", source, entry)
-    return value

@@ -31,7 +31,7 @@ def write_atomic(path: Path, data: bytes) -> None:
 
 
 def _jsonable(value: Any) -> Any:
-    return None if isinstance(value, float) and math.isnan(value) else value
+    return None if isinstance(value, float) and not math.isfinite(value) else value
 
 
 class PartStore:
@@ -41,20 +41,26 @@ class PartStore:
         self.folder = Path(out_dir) / "parts"
 
     def write(self, row: Mapping[str, Any]) -> None:
-        """Record one finished run (NaN is stored as null)."""
+        """Record one finished run (NaN and infinities are stored as null)."""
         text = json.dumps({k: _jsonable(v) for k, v in row.items()}, allow_nan=False)
         write_atomic(self.folder / f"{row['run_id']}.json", text.encode())
 
     def rows(self) -> dict[str, dict[str, Any]]:
-        """Every recorded run by id (a part that does not parse, e.g. a full disk, is skipped)."""
+        """Every recorded run by id.
+
+        A part that does not parse (a full disk), is not a row of its own run (``{}``,
+        ``null``, an edited id) or is not text is skipped: that run is flown again and its
+        part rewritten, so a broken part never stops a sweep.
+        """
         out = {}
         if self.folder.is_dir():
             for path in sorted(self.folder.glob("*.json")):
                 try:
-                    row = json.loads(path.read_text())
+                    row = json.loads(path.read_text(encoding="utf-8"))
                 except (OSError, ValueError):
                     continue
-                out[row["run_id"]] = row
+                if isinstance(row, dict) and row.get("run_id") == path.stem:
+                    out[path.stem] = row
         return out
 
     def remove(self, run_ids: Iterable[str]) -> None:

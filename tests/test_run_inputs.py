@@ -79,7 +79,9 @@ CASES = [
      'params."cable1.Izz"', "not positive definite"),
     ("triangle-inequality", BASE + '[params]\n"quad1.Izz" = 1.0\n', 'params."quad1.Izz"',
      "triangle inequality"),
-    ("mass-1e308", BASE + '[params]\n"quad1.mass" = 1e308\n', "integrator", "not finite"),
+    # Bounded by the shared parameter check (issue 22), before it diverged in the integrator.
+    ("mass-1e308", BASE + '[params]\n"quad1.mass" = 1e308\n', 'params."quad1.mass"',
+     "must be at most 1e+06"),
     ("rate-does-not-divide", BASE.replace("0.05", "1.0").replace("100.0", "1.6"),
      "output_rate", "not a whole number of output intervals"),
     ("rate-below-duration", BASE.replace("0.05", "1.0").replace("100.0", "0.4"),

@@ -305,5 +305,6 @@ def test_expanded_spec_reads_back_as_it_was():
     assert again.canonical_json() == f.canonical_json() and again.segments == f.segments
     raw = f.canonical()
     raw["segments"]["cable1"] = ["cable1_1", "quad1"]
-    with pytest.raises(UserError, match=r"^lock: segments.cable1: 'quad1' is not a cable body$"):
+    with pytest.raises(UserError,
+                       match=r"^lock: segments.cable1\[1\]: 'quad1' is not a cable body$"):
         validate(raw, "lock")

@@ -62,8 +62,9 @@ def _weight(value: Any, n: int, source: str, entry: str) -> np.ndarray:
     # below are NaN, which no comparison refuses.
     big = float(np.abs(M).max())
     if big > MAX_WEIGHT:
-        raise UserError(f"entries must lie within +-{MAX_WEIGHT:g} (beyond, the Riccati "
-                        f"equations lose all precision), got {big:g}", source, entry)
+        raise UserError(f"eigenvalues must lie in [{MIN_WEIGHT:g}, {MAX_WEIGHT:g}] (beyond, the "
+                        f"Riccati equations lose all precision), and so must every entry; got "
+                        f"{big:g}", source, entry)
     if not np.allclose(M, M.T) or not np.all(np.linalg.eigvalsh(0.5 * (M + M.T)) > 0):
         raise UserError(f"must be symmetric positive definite, got {M.tolist()}", source, entry)
     eig = np.linalg.eigvalsh(0.5 * (M + M.T))

@@ -20,13 +20,15 @@ from typing import Any
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, assume, given, settings
+from hypothesis import HealthCheck, assume, example, given, settings
 from hypothesis import strategies as st
 
 from slungload import cli
 from slungload.derive.errors import UserError
 from slungload.scenarios import flight
 from slungload.scenarios.flight import SCENARIO_DIR
+from slungload.sweep import run, table
+from slungload.sweep.samples import plan
 from slungload.sweep.spec import load_sweep
 
 pytestmark = pytest.mark.slow  # a minute: 400 validations, a dozen flights, 60 sweep files
@@ -151,6 +153,11 @@ def test_every_numeric_entry_is_bounded_or_refused_in_one_line(changes):
 @settings(max_examples=12, deadline=None, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(path=st.sampled_from(PATHS), value=extreme)
+# The cases issue 22 found (NaN columns and null in summary.json with exit 0), always tried.
+@example(path=("sensors", "sigma", "position", 0), value=1e300)
+@example(path=("sensors", "bias", "attitude", 2), value=1e300)
+@example(path=("guidance", "Q", 0), value=1e308)
+@example(path=("parameters", "load.mass"), value=1e300)
 def test_accepted_extremes_fly_and_exit_0_only_with_finite_outputs(tmp_path_factory, path,
                                                                    value):
     raw = copy.deepcopy(FULL)
@@ -202,3 +209,11 @@ def test_a_sweep_grid_of_extremes_is_refused_in_one_line_or_checked(tmp_path_fac
         assert exc.entry and exc.entry.startswith(("axis[0]", "set")), str(exc)
         return
     assert all(not isinstance(v, float) or math.isfinite(v) for v in spec.axes[0].args)
+    store = table.PartStore(folder)
+    for sample in plan(spec):  # every run's scenario is checked or refused, its row recorded
+        try:
+            run.sample_scenario(spec, sample)
+        except UserError as exc:
+            assert "\n" not in str(exc)
+        store.write(run.failed_row(spec, sample, "not flown"))
+    assert len(store.rows()) == len(plan(spec))

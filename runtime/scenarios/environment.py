@@ -31,6 +31,8 @@ Every table is optional and off by default (the paper's flights are ideal)::
     latency_steps = 1                 # whole control periods
     sigma = { position = [0.02, 0.02, 0.02], velocity = [0.05, 0.05, 0.05] }
     bias = { attitude = [0.0, 0.0, 0.01] }   # channels: position, velocity, attitude, rate
+                                      # (sigma and bias within +-1e6, as positions; steady
+                                      # wind and gust amplitudes within +-1e3 m/s)
 
     [motors]
     time_constant = 0.03              # s, first-order rotor speed lag

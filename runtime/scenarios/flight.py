@@ -28,7 +28,8 @@ followers keep their places. Every key, with its default:
     stop_on_compression = false   # true: end the run (outputs and metrics) at the first
                                   # sample where a cable pushes (slungload.tension)
                                   # (plant steps, control periods and rows are bounded:
-                                  # MAX_PLANT_STEPS, MAX_CONTROL_STEPS, MAX_ROWS)
+                                  # MAX_PLANT_STEPS, MAX_CONTROL_STEPS, MAX_ROWS; rates lie
+                                  # in [1e-6, 1e6] Hz, plant_dt in [1e-9, 1e3] s)
 
     [initial]
     load_position = [0.0, 0.0, -10.0]   # NED m; level hover, cables vertical, at rest

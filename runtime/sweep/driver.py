@@ -7,6 +7,7 @@ An output folder holds ``sweep.json`` (the sweep as flown: base table, axes, see
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import time
@@ -99,7 +100,8 @@ def run_sweep(spec: SweepSpec, out_dir: Path, *, executor: executors.Executor | 
     except BaseException:
         # Never lost: whatever stopped the sweep, the table of the runs that finished is
         # written before the error goes on (a rerun then flies only the rest).
-        table.assemble(out_dir, samples, axes, run.metric_names(spec))
+        with contextlib.suppress(Exception):  # the first error is the one to report
+            table.assemble(out_dir, samples, axes, run.metric_names(spec))
         raise
     finally:
         if bar is not None:
@@ -138,14 +140,16 @@ def _read_manifest(out_dir: Path) -> SweepSpec:
         d = json.loads(path.read_text(encoding="utf-8"))
         d["axes"] = tuple(Axis(**{**a, "args": tuple(a["args"])}) for a in d["axes"])
         stored = d.pop("fingerprint", None)
-        d.setdefault("seeds", "shared")  # written before runs had seeds of their own
+        # Written before runs had seeds of their own (and before the fingerprint held them).
+        current = "seeds" in d
+        d.setdefault("seeds", "shared")
         spec = SweepSpec(**d)
         fingerprint = spec.fingerprint
     except (OSError, ValueError, TypeError, KeyError, AttributeError) as exc:
         raise UserError(f"not a sweep output folder ({MANIFEST} unreadable: {exc})",
                         str(out_dir)) from None
     checked(spec, str(path))
-    if stored != fingerprint:
+    if current and stored != fingerprint:
         raise UserError("edited since the sweep wrote it (its fingerprint does not match its "
                         "content); run the sweep file again into a new --out folder",
                         str(path))

@@ -19,10 +19,15 @@
     parameter = "load.mass"          # a model parameter (or a list of them, set alike), or
     # path = "leader.points[2][1]"   # any value of the base file (slungload.sweep.paths), or
     # shortcut = "leader_speed"      # a named value (slungload.sweep.paths.SHORTCUTS)
-    name = "mass"                    # column name (default: the target as written)
+    name = "mass"                    # column name (default: the target as written); never
+                                     # a column of the table (run_id, status, any metric...)
     uniform = [0.1, 0.3]             # one of: grid = [v, ...] (every value), uniform = [low,
                                      # high], normal = [mean, std], lognormal = [median,
                                      # std of log], choice = [v, ...] (one drawn per sample)
+
+Grid and choice values are finite numbers, strings, booleans, or lists and tables of them (no
+TOML dates or times, no ``inf`` or ``nan``); a sweep plans at most
+:data:`~slungload.sweep.columns.MAX_RUNS` runs.
 
 Grid axes multiply (cartesian product); every grid point gets the same ``samples`` random draws
 (common random numbers, so grid values compare like with like). Each random axis draws from

@@ -223,6 +223,7 @@ def test_covariance_factor_of_a_semidefinite_matrix():
     assert np.array_equal(covariance_factor(good), np.linalg.cholesky(good))  # same bits
 
 
+@pytest.mark.filterwarnings("ignore::RuntimeWarning")  # the NaN flight's own arithmetic
 def test_non_finite_outputs_are_listed_and_fail_the_command(tmp_path, capsys, monkeypatch):
     """Sensor noise past the bound (the file refuses it) gave NaN columns and exit 0."""
     scenario = flight.validate(short_flight(), SRC)

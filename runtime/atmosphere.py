@@ -130,6 +130,16 @@ def covariance_factor(M: np.ndarray) -> np.ndarray:
     1 ms control period: ``P - Ad P Ad^T`` is ~1e-9 of ``P``) leaves a matrix that rounding
     makes indefinite; then the symmetric eigendecomposition with the negative eigenvalues,
     rounding noise, clipped to zero.
+
+    Parameters
+    ----------
+    M : numpy.ndarray
+        A symmetric positive semi-definite matrix (up to rounding).
+
+    Returns
+    -------
+    numpy.ndarray
+        ``F`` of the same shape: lower triangular from Cholesky, else ``V sqrt(max(w, 0))``.
     """
     try:
         return np.linalg.cholesky(M)

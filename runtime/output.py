@@ -94,6 +94,20 @@ def non_finite(columns: Mapping[str, Iterable[float]], summary: Mapping[str, Any
 
     ``summary.json`` writes such a value as ``null``, so a run that lists any here must say
     so (``slungload simulate`` fails with them); the entries in :data:`ECHOED` are skipped.
+
+    Parameters
+    ----------
+    columns : mapping
+        The ``trajectory.csv`` columns by name.
+    summary : mapping
+        The ``summary.json`` content.
+    limit : int
+        Most places returned.
+
+    Returns
+    -------
+    list of str
+        Column names, then ``summary.json <dotted entry>``; empty when all is finite.
     """
     out = [name for name, values in columns.items()
            if not np.isfinite(np.asarray(values, dtype=float)).all()]

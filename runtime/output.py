@@ -84,6 +84,10 @@ def write_csv(path: Path, columns: Mapping[str, Iterable[float]]) -> None:
 
 ECHOED = ("environment", "overrides")
 """Summary entries that repeat the inputs (an ideal motor's rate limit is infinite)."""
+NOT_APPLICABLE = (".ref_vx", ".ref_vy", ".ref_vz", ".ref_psi")
+"""Columns that are NaN in every row by design: a follower's references under a controller
+that gives none (``lqr``, ``tvlqr``: ``Controller.follows_references`` in
+:mod:`slungload.control.law`)."""
 
 
 def non_finite(columns: Mapping[str, Iterable[float]], summary: Mapping[str, Any],
@@ -93,7 +97,8 @@ def non_finite(columns: Mapping[str, Iterable[float]], summary: Mapping[str, Any
     Columns of ``trajectory.csv``, then ``summary.json`` entries (dotted; ``null`` there).
 
     ``summary.json`` writes such a value as ``null``, so a run that lists any here must say
-    so (``slungload simulate`` fails with them); the entries in :data:`ECHOED` are skipped.
+    so (``slungload simulate`` fails with them); the entries in :data:`ECHOED` are skipped,
+    and so are the :data:`NOT_APPLICABLE` columns when they are NaN throughout.
 
     Parameters
     ----------
@@ -109,8 +114,11 @@ def non_finite(columns: Mapping[str, Iterable[float]], summary: Mapping[str, Any
     list of str
         Column names, then ``summary.json <dotted entry>``; empty when all is finite.
     """
-    out = [name for name, values in columns.items()
-           if not np.isfinite(np.asarray(values, dtype=float)).all()]
+    out = []
+    for name, values in columns.items():
+        v = np.asarray(values, dtype=float)
+        if not (np.isfinite(v).all() or (name.endswith(NOT_APPLICABLE) and np.isnan(v).all())):
+            out.append(name)
 
     def walk(value: Any, where: str) -> None:
         if isinstance(value, Mapping):

@@ -255,6 +255,10 @@ def test_finite_outputs_have_no_non_finite_entry():
     assert non_finite({"a": [1.0, math.inf]}, {"x": {"y": [1.0, math.nan]},
                                                "environment": {"rate": math.inf}}) == [
         "a", "summary.json x.y[1]"]
+    # A follower's references under a controller that gives none are NaN throughout, by
+    # design; NaN in only some rows is a failure.
+    assert non_finite({"quad2.ref_vx": [math.nan] * 3}, {}) == []
+    assert non_finite({"quad2.ref_vx": [0.0, math.nan, 0.0]}, {}) == ["quad2.ref_vx"]
 
 
 def test_runtime_warnings_are_one_line_without_library_paths(capsys, monkeypatch):

@@ -93,6 +93,12 @@ def test_wind_values_are_bounded(wind, entry):
     refused(short_flight(wind=wind), entry)
 
 
+@pytest.mark.parametrize("key", ["rate_start", "rate_stop"])
+def test_follower_rate_times_are_bounded(key):
+    follower = {**PAPER["follower"][0], "rate_start": 0.0, "rate_stop": 0.2, key: 1e300}
+    refused(short_flight(follower=[follower]), f"follower[0].{key}", "at most 1e+06")
+
+
 @pytest.mark.parametrize("simulation, entry", [
     ({"output_rate": 5e-324}, "simulation.output_rate"),  # OverflowError before
     ({"control_rate": 1e-200}, "simulation.control_rate"),

@@ -65,7 +65,7 @@ PATHS = numeric_paths(FULL)
 EXTREMES = [0, 0.0, -0.0, -1, -1.0, 1e-300, -1e-300, 5e-324, 1e300, -1e300, 1e308, -1e308,
             math.inf, -math.inf, math.nan, 2 ** 63, -(2 ** 63), 2 ** 80, 10 ** 400]
 extreme = st.one_of(st.sampled_from(EXTREMES), st.floats(), st.integers())
-FUZZ = settings(max_examples=400, deadline=None, database=None,
+FUZZ = settings(max_examples=1000, deadline=None, database=None,
                 suppress_health_check=[HealthCheck.too_slow])
 
 
@@ -150,7 +150,7 @@ def test_every_numeric_entry_is_bounded_or_refused_in_one_line(changes):
     assert np.isfinite(scenario.guidance.gain).all()
 
 
-@settings(max_examples=12, deadline=None, database=None,
+@settings(max_examples=20, deadline=None, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(path=st.sampled_from(PATHS), value=extreme)
 # The cases issue 22 found (NaN columns and null in summary.json with exit 0), always tried.
@@ -189,7 +189,7 @@ grid = [{values}]
 """
 
 
-@settings(max_examples=60, deadline=None, database=None,
+@settings(max_examples=150, deadline=None, database=None,
           suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture])
 @given(target=st.sampled_from(['parameter = "load.mass"', 'parameter = "g"',
                                'path = "simulation.output_rate"', 'path = "rotors.max_rpm"',

@@ -71,6 +71,12 @@ def test_dates_times_and_non_finite_values_in_a_grid_are_refused(tmp_path: Path,
     assert exc.source == str(path)
 
 
+def test_a_huge_integer_in_a_shortcut_grid_is_one_line(tmp_path: Path) -> None:
+    """An OverflowError traceback in the leader_speed shortcut before."""
+    path = tiny(tmp_path, 'shortcut = "leader_speed"\ngrid = [1' + "0" * 400 + "]")
+    refused(path, "axis[0].grid[0]", "64 bits")
+
+
 def test_samples_are_capped_before_any_plan(tmp_path: Path) -> None:
     path = tiny(tmp_path, 'parameter = "load.mass"\nuniform = [0.1, 0.3]',
                 extra="samples = 10000000\n")

@@ -148,6 +148,10 @@ def _followers(value: Any, source: str, duration: float) -> tuple[FollowerSpec, 
                         f"{entry}.offset_rate")
         start = _nonnegative(item.get("rate_start", 0.0), source, f"{entry}.rate_start")
         stop = _nonnegative(item.get("rate_stop", duration), source, f"{entry}.rate_stop")
+        for value, key in ((start, "rate_start"), (stop, "rate_stop")):
+            if key in item and value > MAX_POSITION:  # s: the bound of the leader's times
+                raise UserError(f"must be at most {MAX_POSITION:g} s, got {value:g}", source,
+                                f"{entry}.{key}")
         if stop < start:
             raise UserError(f"rate_stop = {stop:g} s is before rate_start = {start:g} s",
                             source, f"{entry}.rate_stop")

@@ -53,6 +53,9 @@ def plain(value: Any, source: str, entry: str, depth: int = 0) -> None:
                         "numbers or strings", source, entry)
     if isinstance(value, float) and not math.isfinite(value):
         raise UserError(f"expected a finite number, got {value!r}", source, entry)
+    if isinstance(value, int) and not isinstance(value, bool) and abs(value) >= 2 ** 63:
+        raise UserError(f"integers must fit in 64 bits (TOML's own limit), got {shown(value)}",
+                        source, entry)
     if isinstance(value, list):
         for i, item in enumerate(value):
             plain(item, source, f"{entry}[{i}]", depth + 1)

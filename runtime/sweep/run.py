@@ -60,7 +60,7 @@ def sample_scenario(spec: SweepSpec, sample: Sample) -> Any:
 
     try:
         raw = spec.scenario_raw(sample.values, sample.seed)
-    except (PathError, TypeError, ValueError) as exc:
+    except (PathError, TypeError, ValueError, ArithmeticError) as exc:
         raise UserError(f"cannot apply the sample: {exc}", spec.base_source) from None
     return build_scenario(spec, raw)
 

@@ -381,7 +381,7 @@ def _check(spec: SweepSpec) -> None:
             axis.apply(raw, axis.probe(), spec.base_kind)
         except paths.PathError as exc:
             raise UserError(str(exc), spec.source, where) from None
-        except (TypeError, ValueError) as exc:
+        except (TypeError, ValueError, ArithmeticError) as exc:
             raise UserError(f"cannot apply {axis.probe()!r}: {exc}", spec.source,
                             where) from None
         try:

@@ -117,6 +117,7 @@ from slungload.scenarios.flight_tables import (
     MAX_SPEED,
     MAX_WEIGHT,
     MIN_WEIGHT,
+    PLANT_DT,
     _bounded,
     _compare,
     _followers,
@@ -125,6 +126,7 @@ from slungload.scenarios.flight_tables import (
     _lqt,
     _plan,
     _positive,
+    _rate,
     _rotors,
     _table,
     _topology,
@@ -158,17 +160,6 @@ PAPER_CASES = ("V.A", "V.B")
 MAX_PLANT_STEPS = 20_000_000  # RK4 steps of the plant: about a minute of C
 MAX_CONTROL_STEPS = 2_000_000  # controller updates
 MAX_ROWS = 1_000_000  # rows of trajectory.csv (about 1 GB)
-MIN_RATE, MAX_RATE = 1e-6, 1e6  # Hz, control and output rates: beyond, their ratios overflow
-MIN_PLANT_DT, MAX_PLANT_DT = 1e-9, 1e3  # s
-
-
-def _rate(value: Any, source: str, entry: str, low: float = MIN_RATE,
-          high: float = MAX_RATE) -> float:
-    """A positive number in ``[low, high]`` (a rate or a step: their ratios must stay finite)."""
-    out = _positive(value, source, entry, maximum=high)
-    if out < low:
-        raise UserError(f"must be at least {low:g}, got {out:g}", source, entry)
-    return out
 
 
 # ---------------------------------------------------------------------------------------------
@@ -311,8 +302,7 @@ def validate(raw: Mapping[str, Any], source: str, default_name: str = "scenario"
     duration = (_positive(sim.get("duration", 30.0), source, "simulation.duration")
                 if plan is None else plan.reference.duration + plan.hold)
     control_rate = _rate(sim.get("control_rate", 100.0), source, "simulation.control_rate")
-    plant_dt = _rate(sim.get("plant_dt", 0.005), source, "simulation.plant_dt",
-                     MIN_PLANT_DT, MAX_PLANT_DT)
+    plant_dt = _rate(sim.get("plant_dt", 0.005), source, "simulation.plant_dt", *PLANT_DT)
     output_rate = _rate(sim.get("output_rate", min(50.0, control_rate)), source,
                         "simulation.output_rate")
     substeps = 1.0 / (control_rate * plant_dt)

@@ -40,6 +40,19 @@ def _positive(value: Any, source: str, entry: str, maximum: float | None = None)
     return val.number(value, source, entry, positive=True, maximum=maximum)
 
 
+RATES = (1e-6, 1e6)  # Hz, control and output rates: beyond, their ratios overflow
+PLANT_DT = (1e-9, 1e3)  # s
+
+
+def _rate(value: Any, source: str, entry: str, low: float = RATES[0],
+          high: float = RATES[1]) -> float:
+    """A positive number in ``[low, high]`` (a rate or a step: their ratios must stay finite)."""
+    out = _positive(value, source, entry, maximum=high)
+    if out < low:
+        raise UserError(f"must be at least {low:g}, got {out:g}", source, entry)
+    return out
+
+
 def _bounded(value: Any, n: int, limit: float, source: str, entry: str,
              first: int = 0) -> tuple[float, ...]:
     """``n`` numbers, each within ``+-limit`` (entries numbered from ``first``)."""

@@ -7,6 +7,7 @@ import errno
 import importlib
 import os
 import sys
+import warnings
 
 from slungload import __version__, feedback
 from slungload.derive.errors import UserError
@@ -40,6 +41,7 @@ def main(argv: list[str] | None = None) -> int:
     """Run the command line; user mistakes print one line and exit with status 2."""
     args = build_parser().parse_args(argv)
     feedback.set_quiet(args.quiet)
+    warnings.showwarning = feedback.warning_line
     try:
         return int(args.run(args) or 0)
     except UserError as exc:

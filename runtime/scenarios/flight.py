@@ -30,7 +30,8 @@ followers keep their places. Every key, with its default:
     stop_on_compression = false   # true: end the run (outputs and metrics) at the first
                                   # sample where a cable pushes (slungload.tension)
                                   # (plant steps, control periods and rows are bounded:
-                                  # MAX_PLANT_STEPS, MAX_CONTROL_STEPS, MAX_ROWS)
+                                  # MAX_PLANT_STEPS, MAX_CONTROL_STEPS, MAX_ROWS; rates lie
+                                  # in [1e-6, 1e6] Hz, plant_dt in [1e-9, 1e3] s)
 
     [initial]
     load_position = [0.0, 0.0, -10.0]   # NED m; level hover, cables vertical, at rest
@@ -120,6 +121,7 @@ from slungload.scenarios.flight_tables import (
     MAX_SPEED,
     MAX_WEIGHT,
     MIN_WEIGHT,
+    PLANT_DT,
     _bounded,
     _compare,
     _followers,
@@ -128,6 +130,7 @@ from slungload.scenarios.flight_tables import (
     _lqt,
     _plan,
     _positive,
+    _rate,
     _rotors,
     _table,
     _topology,
@@ -301,10 +304,10 @@ def validate(raw: Mapping[str, Any], source: str, default_name: str = "scenario"
     sim = _table(raw, "simulation", _SIMULATION, source)
     duration = (_positive(sim.get("duration", 30.0), source, "simulation.duration")
                 if plan is None else plan.reference.duration + plan.hold)
-    control_rate = _positive(sim.get("control_rate", 100.0), source, "simulation.control_rate")
-    plant_dt = _positive(sim.get("plant_dt", 0.005), source, "simulation.plant_dt")
-    output_rate = _positive(sim.get("output_rate", min(50.0, control_rate)), source,
-                            "simulation.output_rate")
+    control_rate = _rate(sim.get("control_rate", 100.0), source, "simulation.control_rate")
+    plant_dt = _rate(sim.get("plant_dt", 0.005), source, "simulation.plant_dt", *PLANT_DT)
+    output_rate = _rate(sim.get("output_rate", min(50.0, control_rate)), source,
+                        "simulation.output_rate")
     substeps = 1.0 / (control_rate * plant_dt)
     if substeps < 1 - 1e-9 or abs(substeps - round(substeps)) > 1e-6 * substeps:
         raise UserError(f"the control period 1/{control_rate:g} s must be a whole multiple of "

@@ -41,6 +41,19 @@ def _positive(value: Any, source: str, entry: str, maximum: float | None = None)
     return val.number(value, source, entry, positive=True, maximum=maximum)
 
 
+RATES = (1e-6, 1e6)  # Hz, control and output rates: beyond, their ratios overflow
+PLANT_DT = (1e-9, 1e3)  # s
+
+
+def _rate(value: Any, source: str, entry: str, low: float = RATES[0],
+          high: float = RATES[1]) -> float:
+    """A positive number in ``[low, high]`` (a rate or a step: their ratios must stay finite)."""
+    out = _positive(value, source, entry, maximum=high)
+    if out < low:
+        raise UserError(f"must be at least {low:g}, got {out:g}", source, entry)
+    return out
+
+
 def _bounded(value: Any, n: int, limit: float, source: str, entry: str,
              first: int = 0) -> tuple[float, ...]:
     """``n`` numbers, each within ``+-limit`` (entries numbered from ``first``)."""
@@ -59,10 +72,17 @@ def _nonnegative(value: Any, source: str, entry: str) -> float:
 def _weight(value: Any, n: int, source: str, entry: str) -> np.ndarray:
     """``n`` numbers (a diagonal) or an ``n x n`` symmetric positive definite matrix."""
     M = np.array(val.matrix_or_diagonal(value, n, source, entry))
-    if not np.allclose(M, M.T) or np.any(np.linalg.eigvalsh(0.5 * (M + M.T)) <= 0):
+    # Every entry within the range first: beyond it M + M.T overflows and the eigenvalues
+    # below are NaN, which no comparison refuses.
+    big = float(np.abs(M).max())
+    if big > MAX_WEIGHT:
+        raise UserError(f"eigenvalues must lie in [{MIN_WEIGHT:g}, {MAX_WEIGHT:g}] (beyond, the "
+                        f"Riccati equations lose all precision), and so must every entry; got "
+                        f"{big:g}", source, entry)
+    if not np.allclose(M, M.T) or not np.all(np.linalg.eigvalsh(0.5 * (M + M.T)) > 0):
         raise UserError(f"must be symmetric positive definite, got {M.tolist()}", source, entry)
     eig = np.linalg.eigvalsh(0.5 * (M + M.T))
-    if eig.min() < MIN_WEIGHT or eig.max() > MAX_WEIGHT:
+    if not (eig.min() >= MIN_WEIGHT and eig.max() <= MAX_WEIGHT):  # NaN-safe: NaN fails
         raise UserError(f"eigenvalues must lie in [{MIN_WEIGHT:g}, {MAX_WEIGHT:g}] (beyond, the "
                         f"Riccati equations lose all precision), got {eig.min():.3g} to "
                         f"{eig.max():.3g}", source, entry)
@@ -142,6 +162,10 @@ def _followers(value: Any, source: str, duration: float) -> tuple[FollowerSpec, 
                         f"{entry}.offset_rate")
         start = _nonnegative(item.get("rate_start", 0.0), source, f"{entry}.rate_start")
         stop = _nonnegative(item.get("rate_stop", duration), source, f"{entry}.rate_stop")
+        for value, key in ((start, "rate_start"), (stop, "rate_stop")):
+            if key in item and value > MAX_POSITION:  # s: the bound of the leader's times
+                raise UserError(f"must be at most {MAX_POSITION:g} s, got {value:g}", source,
+                                f"{entry}.{key}")
         if stop < start:
             raise UserError(f"rate_stop = {stop:g} s is before rate_start = {start:g} s",
                             source, f"{entry}.rate_stop")

@@ -7,6 +7,7 @@ An output folder holds ``sweep.json`` (the sweep as flown: base table, axes, see
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import time
@@ -18,7 +19,7 @@ from slungload import files
 from slungload.derive.errors import UserError
 from slungload.sweep import executors, run, table
 from slungload.sweep.samples import Sample, plan
-from slungload.sweep.spec import Axis, SweepSpec
+from slungload.sweep.spec import Axis, SweepSpec, checked
 
 MANIFEST = "sweep.json"
 
@@ -94,13 +95,19 @@ def run_sweep(spec: SweepSpec, out_dir: Path, *, executor: executors.Executor | 
         if bar is not None:
             bar.update(1)
 
+    axes = [a.name for a in spec.axes]
     try:
         (executor or make_executor()).run(spec, todo, on_row)
+    except BaseException:
+        # Never lost: whatever stopped the sweep, the table of the runs that finished is
+        # written before the error goes on (a rerun then flies only the rest).
+        with contextlib.suppress(Exception):  # the first error is the one to report
+            table.assemble(out_dir, samples, axes, run.metric_names(spec))
+        raise
     finally:
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - started
-    axes = [a.name for a in spec.axes]
     rows = table.assemble(out_dir, samples, axes, run.metric_names(spec))
     if report:
         from slungload.sweep import report as sweep_report
@@ -143,14 +150,23 @@ def _claim(out_dir: Path, spec: SweepSpec) -> None:
 def _read_manifest(out_dir: Path) -> SweepSpec:
     path = Path(out_dir) / MANIFEST
     try:
-        d = json.loads(path.read_text())
+        d = json.loads(path.read_text(encoding="utf-8"))
         d["axes"] = tuple(Axis(**{**a, "args": tuple(a["args"])}) for a in d["axes"])
-        d.pop("fingerprint", None)
-        d.setdefault("seeds", "shared")  # written before runs had seeds of their own
-        return SweepSpec(**d)
-    except (OSError, ValueError, TypeError, KeyError) as exc:
+        stored = d.pop("fingerprint", None)
+        # Written before runs had seeds of their own (and before the fingerprint held them).
+        current = "seeds" in d
+        d.setdefault("seeds", "shared")
+        spec = SweepSpec(**d)
+        fingerprint = spec.fingerprint
+    except (OSError, ValueError, TypeError, KeyError, AttributeError) as exc:
         raise UserError(f"not a sweep output folder ({MANIFEST} unreadable: {exc})",
                         str(out_dir)) from None
+    checked(spec, str(path))
+    if current and stored != fingerprint:
+        raise UserError("edited since the sweep wrote it (its fingerprint does not match its "
+                        "content); run the sweep file again into a new --out folder",
+                        str(path))
+    return spec
 
 
 def load_output(out_dir: Path) -> tuple[SweepSpec, list[Sample]]:

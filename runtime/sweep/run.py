@@ -21,19 +21,9 @@ from pathlib import Path
 from typing import Any
 
 from slungload.derive.errors import UserError
+from slungload.sweep.columns import FLIGHT_METRICS, OPEN_LOOP_METRICS
 from slungload.sweep.samples import Sample
 from slungload.sweep.spec import SweepSpec
-
-FLIGHT_METRICS = (
-    "formation_error_x_m", "formation_error_y_m", "formation_error_z_m",
-    "formation_error_psi_deg", "peak_swing_deg", "peak_rock_deg", "peak_cable_tilt_deg",
-    "min_cable_tension_N", "saturated_s", "leader_velocity_rms_mps", "max_joint_residual_m",
-    "diverged", "diverged_at_s",
-)
-"""Metric columns of a flight row; formation errors are the largest over followers and steps."""
-OPEN_LOOP_METRICS = ("max_joint_residual_m", "energy_relative_drift", "diverged",
-                     "diverged_at_s")
-"""Metric columns of an open-loop row."""
 
 _MODELS: dict[tuple[str, str], Any] = {}
 
@@ -70,7 +60,7 @@ def sample_scenario(spec: SweepSpec, sample: Sample) -> Any:
 
     try:
         raw = spec.scenario_raw(sample.values, sample.seed)
-    except (PathError, TypeError, ValueError) as exc:
+    except (PathError, TypeError, ValueError, ArithmeticError) as exc:
         raise UserError(f"cannot apply the sample: {exc}", spec.base_source) from None
     return build_scenario(spec, raw)
 

@@ -5,8 +5,8 @@ NMPC's only loop) and reads the controller's own timing (:mod:`slungload.nmpc.rt
 control step's wall time, split into the compiled stages (model, sensitivities, constraint
 and cost Jacobians), the QP solve and the rest (shift, references, condensing or assembly,
 Python).  The cases: two_quad (paper-two-quad-nmpc), three_quad (harsh-step-three-quad-nmpc,
-whose north step makes the horizon work) and three_quad_k4 (the same step with 4-link cables,
-the NMPC on that model, 20 nodes of 0.05 s), each with both QP forms (HPIPM sparse, DAQP
+whose north step makes the horizon work) and the same step with 4-link cables flown by the
+rigid-cable NMPC (a K = 4 plant, a K = 1 model), each with both QP forms (HPIPM sparse, DAQP
 condensed).
 
 Rows give the median over the steps with the minimum and maximum, and the 99th percentile in
@@ -32,9 +32,11 @@ SECONDS = 1.5
 """Flown per case: the hover, then the north step at 1 s (the horizon sees it from 0 s)."""
 CASES = (("two_quad", "paper-two-quad-nmpc", {}),
          ("three_quad", "harsh-step-three-quad-nmpc", {}),
-         # 4 links of 0.25 m: the hover LQR of the terminal cost needs 0.05 s intervals.
-         ("three_quad_k4", "harsh-step-three-quad-k4",
-          {"model": "three_quad_k4", "nodes": 20, "substeps": 2}))
+         # The 4-link plant under the rigid-cable NMPC (nmpc.state_map).  The NMPC on the
+         # 118-state K = 4 model itself was not measured: gcc -O2 on its stages ran 25 min
+         # and 3 GB without finishing (load 4).
+         ("three_quad_k4 plant, three_quad NMPC", "harsh-step-three-quad-k4",
+          {"model": "three_quad"}))
 QUICK = CASES[:2]
 SOLVERS = ("hpipm", "daqp")
 TARGETS = {"two_quad": (5.0e-3, 10.0e-3), "three_quad": (15.0e-3, None)}

@@ -92,7 +92,7 @@ def nmpc_rows(table: Table, cases: tuple = CASES, say: Any = None) -> dict[str, 
 
 
 def nmpc_targets(table: Table, results: dict[Any, Any], ran: bool,
-                 solver: str = "hpipm") -> None:
+                 solver: str = "daqp") -> None:
     """Issue 17's targets as met / not met, on ``solver``."""
     for name, (median_limit, p99_limit) in TARGETS.items():
         case = (f"{name}: NMPC step median < {median_limit * 1e3:g} ms"

@@ -35,8 +35,8 @@ def metrics(summary: dict[str, Any]) -> dict[str, str]:
               for axis in "xyz"]
     every = summary["cables"]["every_plant_step"]["cables"]
     least = min(c["min_tension_N"]["value"] for c in every.values())
-    compression = sum(float(c.get("duration_s", 0.0))
-                      for c in summary["cables"].get("compression", {}).values())
+    compression = sum(b - a for c in summary["cables"].get("compression", {}).values()
+                      for a, b in c["intervals_s"])
     n = summary.get("nmpc")
     solve = "-" if n is None else " / ".join(
         f"{n['solve_time']['total'][k]:.1f}" for k in ("median_ms", "p99_ms", "max_ms")) + " ms"

@@ -17,10 +17,11 @@ Every key, with its default:
                               # steps, in turn (1..4; node 0's every step; runtime/nmpc/rti.py)
     tension_min = 0.2         # N: least tension at both ends of every cable body
     separation_min = 0.5      # m: least distance between any two quadrotors' centres
-    qp_solver = "hpipm"       # "hpipm": the sparse stage-wise QP, HPIPM's Riccati interior
-                              # point; "daqp": the QP condensed onto the rotor thrusts, DAQP's
-                              # dense active set (both in the CasADi wheel; README "NMPC"
-                              # times them)
+    qp_solver = "daqp"        # "daqp": the QP condensed onto the rotor thrusts, DAQP's dense
+                              # active set; "hpipm": the sparse stage-wise QP, HPIPM's Riccati
+                              # interior point (both in the CasADi wheel).  DAQP measured
+                              # faster per step (README "Real-time NMPC": 17 against 30 ms on
+                              # two_quad, same run)
     qp_iterations = 30        # iterations per control step (DAQP: 50 times this)
     parameters = {}           # the NMPC model's parameters that differ from its defaults;
                               # the flight's [parameters] and --set change the plant only
@@ -44,7 +45,7 @@ from slungload.scenarios.flight_tables import _group_weights, _topology
 
 KEYS = {"model", "horizon", "nodes", "substeps", "refresh", "tension_min", "separation_min",
         "qp_solver", "qp_iterations", "parameters", "q", "r"}
-QP_SOLVERS = ("hpipm", "daqp")
+QP_SOLVERS = ("daqp", "hpipm")
 MAX_NODES = 60
 MAX_SUBSTEPS = 8
 MAX_HORIZON = 10.0  # s: far beyond what the formation's swing needs
@@ -61,7 +62,7 @@ class NMPCSettings:
     refresh: int = 2
     tension_min: float = 0.2
     separation_min: float = 0.5
-    qp_solver: str = "hpipm"
+    qp_solver: str = "daqp"
     qp_iterations: int = 30
     parameters: dict[str, float] = field(default_factory=dict)
     q: dict[str, float] = field(default_factory=dict)

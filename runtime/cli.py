@@ -47,6 +47,11 @@ def main(argv: list[str] | None = None) -> int:
     except UserError as exc:
         print(f"slungload: error: {exc}", file=sys.stderr)
         return 2
+    except BrokenPipeError:  # an OSError too: caught before the one below
+        # The reader went away (`slungload ... | head`): not an error of ours, so no traceback.
+        # Point stdout at devnull so that the interpreter's final flush does not raise again.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 141
     except OSError as exc:
         if exc.errno != errno.ENAMETOOLONG:
             raise
@@ -57,11 +62,6 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("slungload: interrupted", file=sys.stderr)
         return 130
-    except BrokenPipeError:
-        # The reader went away (`slungload ... | head`): not an error of ours, so no traceback.
-        # Point stdout at devnull so that the interpreter's final flush does not raise again.
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 141
 
 
 if __name__ == "__main__":

@@ -30,7 +30,7 @@ def _flight(tmp_path, controller: str, compare: str = "[]"):
 def test_a_registered_controller_can_be_named_in_a_file(tmp_path, clean_registry):
     path = _flight(tmp_path, "mine", '["lqt"]')
     with pytest.raises(UserError, match=r"mine.toml: controller: unknown controller 'mine'; "
-                       r"choose one of lqt, lqr, tvlqr \(register your own"):
+                       r"choose one of lqt, lqr, tvlqr, nmpc \(register your own"):
         load_scenario(path)
     registry.register_controller("mine", setup.CONTROLLERS["lqt"])
     s = load_scenario(path)
@@ -46,4 +46,4 @@ def test_built_in_names_and_bad_names_are_refused(clean_registry):
     for bad in ("", "Mine", "1st", "a-b", "x" * 33, None):
         with pytest.raises(ValueError, match="lower-case letters"):
             registry.register_controller(bad, lambda s: None)
-    assert registry.controller_names() == ("lqt", "lqr", "tvlqr")
+    assert registry.controller_names() == ("lqt", "lqr", "tvlqr", "nmpc")

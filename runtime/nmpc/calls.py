@@ -32,7 +32,6 @@ class Buffered:
         for i, r in enumerate(self.res):
             self.buffer.set_res(i, memoryview(r))
         self.shapes = [f.size_out(i) for i in range(f.n_out())]
-        self.dense_in = [f.sparsity_in(i).is_dense() for i in range(f.n_in())]
         self.where = []  # (rows, cols) of each output's nonzeros, None when dense
         for i in range(f.n_out()):
             sp = f.sparsity_out(i)

@@ -127,7 +127,6 @@ class NMPCController:
         self.rti = RealTimeIteration(self.horizon, self.qp, params, self.h, (lo, hi), weights,
                                      tuple(L.quaternion_slots), s.refresh)
         self._reference_grid()
-        self.steps = 0
 
     def _check_offsets(self, params: np.ndarray) -> None:
         """The followers' offsets must be the model's hover geometry (what the NMPC tracks)."""
@@ -205,7 +204,6 @@ class NMPCController:
             self.rti.start(X0, np.tile(self.f_hover, (self.settings.nodes, 1)))
         else:
             self.rti.shift(self.period / self.h)
-        self.steps += 1
         return self.rti.step(x, Xref, Uref)
 
     def commands(self, ops: Any, t: Any, x: Sequence[Any], measured: list[QuadMeasurement],

@@ -59,8 +59,8 @@ class Horizon:
         Family and name of every constraint row of ``g``.
     constants : numpy.ndarray
         The constraint numbers ``c`` (tension_min, separation_min squared, ...).
-    nx, nf, nz, nr : int
-        State, rotor-thrust, minimal-error and residual sizes.
+    nx, nf : int
+        State and rotor-thrust sizes.
     compiled : bool
         Whether the functions run as generated C (else CasADi's virtual machine).
     """
@@ -72,8 +72,6 @@ class Horizon:
     constants: np.ndarray
     nx: int
     nf: int
-    nz: int
-    nr: int
     compiled: bool
 
 
@@ -179,4 +177,4 @@ def build(model: Model, nodes: int, substeps: int, spins: dict[str, np.ndarray],
         functions = [lib[fn.name()] for fn in functions]
     sensitivities = {int(fn.name().rsplit("sensitivities", 1)[1]): fn for fn in functions[2:]}
     return Horizon(functions[0], functions[1], sensitivities, labels, path.constants, nx, nf,
-                   nz, int(r.shape[0]), lib is not None)
+                   lib is not None)

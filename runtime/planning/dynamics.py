@@ -110,7 +110,6 @@ class Interval:
         self.B = rotor_map(model)
         L = model.layout
         self.nx, self.nf = L.nx, self.B.shape[1]
-        self.quat_slots = tuple(L.quaternion_slots)
         sym = [step_function(model, functions, self.substeps),
                jacobian_function(model, functions, self.substeps)]
         compiled = compile_functions(sym, f"plan_{model.name}_rk{self.substeps}")
@@ -165,7 +164,7 @@ def _normalise(model: Model, x: Any) -> tuple[Any, Any]:
     return ca.vertcat(*parts), ca.diagcat(*blocks)
 
 
-def _symbols(model: Model, fns: ModelFunctions) -> tuple[Any, ...]:
+def _symbols(model: Model) -> tuple[Any, ...]:
     """``x, f, p, h`` symbols of an interval and the model input ``u = B f``."""
     L = model.layout
     B = rotor_map(model)
@@ -189,7 +188,7 @@ def _rk4(fns: ModelFunctions, x: Any, u: Any, p: Any, h: Any, substeps: int) -> 
 
 def step_function(model: Model, fns: ModelFunctions, substeps: int) -> Any:
     """``step(x, f, p, h) -> x+`` on the serialized model functions (for C)."""
-    x, f, p, h, u, _ = _symbols(model, fns)
+    x, f, p, h, u, _ = _symbols(model)
     xs = _rk4(fns, x, u, p, h, substeps)
     return ca.Function(f"plan_{model.name}_step", [x, f, p, h], [_normalise(model, xs)[0]],
                        ["x", "f", "p", "h"], ["xplus"])
@@ -218,7 +217,7 @@ def jacobian_function(model: Model, fns: ModelFunctions, substeps: int) -> Any:
     Every stage's ``[df/dx, df/du B]`` is one call of ``jvp`` mapped over the ``nx + nf``
     unit directions (generated C); the chain rule then multiplies dense blocks.
     """
-    x, f, p, h, u, B = _symbols(model, fns)
+    x, f, p, h, u, B = _symbols(model)
     nx, nf = model.layout.nx, B.shape[1]
     stage = _stage_jacobian(model, fns, u, p, B)
     xs = x
@@ -265,7 +264,7 @@ def frozen_step_function(model: Model, fns: ModelFunctions, substeps: int) -> An
     step itself (:func:`step_function`) stays exact, so a converged solution is still a
     trajectory of the model; the real-time iteration takes one step per period anyway.
     """
-    x, f, p, h, u, B = _symbols(model, fns)
+    x, f, p, h, u, B = _symbols(model)
     nx = model.layout.nx
     _, J, G = _stage_jacobian(model, fns, u, p, B)(x)
     dt = h / substeps
